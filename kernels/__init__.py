@@ -1,0 +1,41 @@
+"""dfm-edge kernels: the dynamic channel-wise convolution op and the numba
+geometry kernels (transformed disparity and the other second modalities).
+
+This package imports nothing else of the project, and importing it imports
+neither torch nor numba: every public name is resolved lazily on first
+access, so ``import kernels`` is cheap on a robot board and never pulls in
+torch (only :func:`dynamic_channelwise_conv` needs it).
+
+Note: PyPI has an unrelated package also named ``kernels``. The project's
+other packages check :data:`__dfm_edge__` (see ``edge/_kernels.py``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__dfm_edge__ = True
+
+# public name -> submodule that defines it (resolved on first attribute access)
+_LAZY: dict[str, str] = {
+    # the dynamic channel-wise convolution (torch op, native ONNX Runtime kernel)
+    "dynamic_channelwise_conv": "kernels.dynamic_channelwise",
+    "DFM_OP_VERSION": "kernels.dynamic_channelwise",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module_name = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'kernels' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module_name), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
