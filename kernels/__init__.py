@@ -22,6 +22,7 @@ _LAZY: dict[str, str] = {
     # the dynamic channel-wise convolution (torch op, native ONNX Runtime kernel)
     "dynamic_channelwise_conv": "kernels.dynamic_channelwise",
     "DFM_OP_VERSION": "kernels.dynamic_channelwise",
+    "custom_op_library": "kernels.native",
 }
 
 __all__ = sorted(_LAZY)

@@ -1,0 +1,638 @@
+// DynamicChannelwiseConv: the native ONNX Runtime CPU kernel of the dynamic
+// channel-wise convolution (BRIEF §3 stage 1, §9). Domain "dfm", op_type
+// "DynamicChannelwiseConv", since_version 1.
+//
+//   inputs   X (N, C, H, W) and W (N, G*K*K, H, W), C divisible by G,
+//            both float32 or both float16
+//   output   Y (N, C, H, W), X's dtype
+//   attrs    kernel_size K (int, odd, default 3), dilation d (int >= 1,
+//            default 1); any other attribute (the TensorRT form's
+//            plugin_version / plugin_namespace) is ignored
+//
+//   r = (K-1)/2, zero padding r*d, channel c uses kernel group g = c / (C/G):
+//   Y[n,c,h,w] = sum_{i,j} X[n, c, h+(i-r)d, w+(j-r)d] * W[n, g*K*K + i*K + j, h, w]
+//
+// Why the plain C API (OrtCustomOp filled by hand) rather than the C++ API or
+// the lite custom-op API: the C++ wrappers report errors by throwing
+// Ort::Exception, and an exception must not cross the C ABI into ONNX
+// Runtime; the C API returns OrtStatus* from CreateKernelV2/KernelComputeV2,
+// which is exactly the "clear error instead of a crash" we want. It also pins
+// the API level the library uses: we request API version 17 (the version that
+// introduced KernelContext_ParallelFor) and declare OrtCustomOp::version = 17,
+// so one build works with every runtime >= 1.17 whatever newer headers it was
+// compiled against (the OrtApi table and OrtCustomOp only ever grow at the
+// end). And it keeps the compile small and fast (no onnxruntime_cxx_api.h).
+//
+// Performance layout (per work unit = one batch item, one kernel group, one
+// block of output rows):
+//   * each channel's input rows for the block are copied (float16: converted)
+//     into a zero-padded float tile, so the inner loop has no bounds checks:
+//     borders and out-of-range rows read zeros from the tile;
+//   * per output row, one pass over the row computes all K*K taps in
+//     registers from K contiguous tile rows and K*K contiguous rows of W
+//     (restrict pointers, compile-time K for 1/3/5/7, vectorised by the
+//     compiler; other K accumulate tap by tap);
+//   * for G < C the C/G channels of a group are processed back to back for
+//     the same block, so the block's W rows (about K*K*2048 floats) stay in
+//     cache and are read from memory once per group, not once per channel;
+//   * work units run on ONNX Runtime's own intra-op thread pool through
+//     KernelContext_ParallelFor; the split depends only on the shapes, so
+//     results are bit-identical for any intra_op_num_threads.
+//   * on x86-64 the hot functions are built twice (GCC/Clang target_clones):
+//     an x86-64-v3 (AVX2, FMA, F16C) version and a baseline version, picked
+//     at load time, so the distributable build (-march=x86-64-v2) stays fast.
+//     -DDFM_NO_TARGET_CLONES (used with the opt-in -march=native build)
+//     turns that off.
+
+#include <onnxruntime_c_api.h>
+
+#include <algorithm>
+#include <atomic>
+#include <climits>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <mutex>
+#include <new>
+#include <string>
+#include <vector>
+
+namespace {
+
+constexpr uint32_t kApiVersion = 17;  // KernelContext_ParallelFor, KernelComputeV2
+static_assert(ORT_API_VERSION >= kApiVersion,
+              "onnxruntime headers of API version >= 17 (onnxruntime 1.17) are required");
+
+constexpr const char* kDomain = "dfm";
+constexpr const char* kOpName = "DynamicChannelwiseConv";
+
+const OrtApi* g_api = nullptr;
+
+#if defined(__x86_64__) && defined(__GNUC__) && defined(__linux__) && !defined(DFM_NO_TARGET_CLONES)
+#define DFM_HOT __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define DFM_HOT
+#endif
+
+#if defined(__GNUC__)
+#define DFM_INLINE inline __attribute__((always_inline))
+#define DFM_RESTRICT __restrict__
+#else
+#define DFM_INLINE inline
+#define DFM_RESTRICT
+#endif
+
+// ---------------------------------------------------------------------------
+// float16 <-> float. _Float16 where the compiler has it (GCC >= 12 / Clang on
+// x86-64 and aarch64: hardware conversions under F16C / NEON), otherwise an
+// exact software conversion with round-to-nearest-even.
+
+#if defined(__FLT16_MAX__) && !defined(DFM_SOFT_FP16)
+using half_t = _Float16;
+DFM_INLINE float HalfToFloat(half_t v) { return static_cast<float>(v); }
+DFM_INLINE half_t FloatToHalf(float v) { return static_cast<half_t>(v); }
+#else
+struct half_t {
+  uint16_t bits;
+};
+static_assert(sizeof(half_t) == 2, "half_t must be 2 bytes");
+
+inline float HalfToFloat(half_t v) {
+  const uint32_t sign = static_cast<uint32_t>(v.bits & 0x8000u) << 16;
+  const uint32_t exponent = (v.bits >> 10) & 0x1fu;
+  const uint32_t mantissa = v.bits & 0x3ffu;
+  float out;
+  if (exponent == 0) {  // zero or subnormal: mantissa * 2^-24, exact in float
+    out = static_cast<float>(mantissa) * 5.9604644775390625e-8f;
+    return sign ? -out : out;
+  }
+  uint32_t bits;
+  if (exponent == 31) {
+    bits = sign | 0x7f800000u | (mantissa << 13);
+  } else {
+    bits = sign | ((exponent + 112u) << 23) | (mantissa << 13);
+  }
+  std::memcpy(&out, &bits, sizeof(out));
+  return out;
+}
+
+inline half_t FloatToHalf(float v) {
+  uint32_t f;
+  std::memcpy(&f, &v, sizeof(f));
+  const uint16_t sign = static_cast<uint16_t>((f >> 16) & 0x8000u);
+  const uint32_t mag = f & 0x7fffffffu;
+  if (mag >= 0x7f800000u) {  // inf / nan (keep nan quiet)
+    const uint16_t nan = mag > 0x7f800000u ? static_cast<uint16_t>(0x200u | ((mag >> 13) & 0x3ffu)) : 0;
+    return half_t{static_cast<uint16_t>(sign | 0x7c00u | nan)};
+  }
+  if (mag >= 0x477ff000u) {  // >= 65520 rounds to infinity
+    return half_t{static_cast<uint16_t>(sign | 0x7c00u)};
+  }
+  if (mag < 0x38800000u) {  // below 2^-14: subnormal half, value / 2^-24 rounded to even
+    float a;
+    std::memcpy(&a, &mag, sizeof(a));
+    return half_t{static_cast<uint16_t>(sign | static_cast<uint16_t>(std::nearbyint(a * 16777216.0f)))};
+  }
+  const uint32_t rounded = mag + 0xfffu + ((mag >> 13) & 1u) - 0x38000000u;
+  return half_t{static_cast<uint16_t>(sign | (rounded >> 13))};
+}
+#endif
+
+// ---------------------------------------------------------------------------
+// The problem of one Compute call, shared (read-only) by all work units.
+
+struct Problem {
+  int64_t batch = 0, channels = 0, height = 0, width = 0;
+  int64_t groups = 0;       // G kernel groups
+  int64_t per_group = 0;    // C / G channels sharing one kernel
+  int64_t k = 0, dilation = 0, pad = 0;
+  int64_t rows = 0;         // output rows per work unit
+  int64_t blocks = 0;       // row blocks per plane
+  const void* x = nullptr;
+  const void* w = nullptr;
+  void* y = nullptr;
+  bool half = false;
+  std::atomic<bool> failed{false};
+
+  int64_t units() const { return batch * groups * blocks; }
+  int64_t tile_width() const { return width + 2 * pad; }
+  int64_t tile_rows() const { return rows + 2 * pad; }
+};
+
+// Copies rows [row0, row0 + nrows) of one (H, W) plane into a zero-padded
+// float tile of width W + 2*pad; rows outside [0, H) become zero rows.
+template <typename T>
+DFM_INLINE void FillTile(float* DFM_RESTRICT tile, const T* DFM_RESTRICT plane, int64_t height,
+                         int64_t width, int64_t row0, int64_t nrows, int64_t pad) {
+  const int64_t tw = width + 2 * pad;
+  for (int64_t t = 0; t < nrows; ++t) {
+    float* DFM_RESTRICT dst = tile + t * tw;
+    const int64_t row = row0 + t;
+    if (row < 0 || row >= height) {
+      std::memset(dst, 0, static_cast<size_t>(tw) * sizeof(float));
+      continue;
+    }
+    std::memset(dst, 0, static_cast<size_t>(pad) * sizeof(float));
+    std::memset(dst + pad + width, 0, static_cast<size_t>(pad) * sizeof(float));
+    const T* DFM_RESTRICT src = plane + row * width;
+    float* DFM_RESTRICT mid = dst + pad;
+    if constexpr (sizeof(T) == sizeof(float)) {
+      std::memcpy(mid, src, static_cast<size_t>(width) * sizeof(float));
+    } else {
+      for (int64_t c = 0; c < width; ++c) mid[c] = HalfToFloat(src[c]);
+    }
+  }
+}
+
+// One output row with a compile-time K: all K*K taps in one pass.
+//   x: tile row of tap row i = 0 at output column 0 (tap row i is at x + i*x_step,
+//      tap column j at + j*d); w: W row of tap 0 (tap t at w + t*w_step).
+template <int K>
+DFM_INLINE void RowFixed(float* DFM_RESTRICT y, const float* DFM_RESTRICT x, int64_t x_step,
+                         const float* DFM_RESTRICT w, int64_t w_step, int64_t width, int64_t d) {
+#pragma GCC ivdep
+  for (int64_t c = 0; c < width; ++c) {
+    float s = 0.0f;
+#pragma GCC unroll 8
+    for (int i = 0; i < K; ++i) {
+#pragma GCC unroll 8
+      for (int j = 0; j < K; ++j) {
+        s += x[i * x_step + j * d + c] * w[(i * K + j) * w_step + c];
+      }
+    }
+    y[c] = s;
+  }
+}
+
+// One output row for any K: accumulate tap by tap (same summation order).
+DFM_INLINE void RowGeneric(float* DFM_RESTRICT y, const float* DFM_RESTRICT x, int64_t x_step,
+                           const float* DFM_RESTRICT w, int64_t w_step, int64_t width, int64_t d,
+                           int64_t k) {
+  for (int64_t c = 0; c < width; ++c) y[c] = 0.0f;
+  for (int64_t i = 0; i < k; ++i) {
+    for (int64_t j = 0; j < k; ++j) {
+      const float* DFM_RESTRICT xs = x + i * x_step + j * d;
+      const float* DFM_RESTRICT ws = w + (i * k + j) * w_step;
+#pragma GCC ivdep
+      for (int64_t c = 0; c < width; ++c) y[c] += xs[c] * ws[c];
+    }
+  }
+}
+
+// `nrows` output rows of one channel. tile: padded tile whose row t is image
+// row (first output row - pad + t); w: W row of tap 0 of the first output row,
+// tap stride w_tap, row stride w_row; y: output rows with stride y_row.
+template <int K>
+DFM_INLINE void BlockFixed(const float* tile, int64_t tile_w, const float* w, int64_t w_tap,
+                           int64_t w_row, float* y, int64_t y_row, int64_t nrows, int64_t width,
+                           int64_t d) {
+  for (int64_t r = 0; r < nrows; ++r) {
+    RowFixed<K>(y + r * y_row, tile + r * tile_w, tile_w * d, w + r * w_row, w_tap, width, d);
+  }
+}
+
+DFM_INLINE void Block(const float* tile, int64_t tile_w, const float* w, int64_t w_tap,
+                      int64_t w_row, float* y, int64_t y_row, int64_t nrows, int64_t width,
+                      int64_t d, int64_t k) {
+  switch (k) {
+    case 1:
+      BlockFixed<1>(tile, tile_w, w, w_tap, w_row, y, y_row, nrows, width, d);
+      return;
+    case 3:
+      BlockFixed<3>(tile, tile_w, w, w_tap, w_row, y, y_row, nrows, width, d);
+      return;
+    case 5:
+      BlockFixed<5>(tile, tile_w, w, w_tap, w_row, y, y_row, nrows, width, d);
+      return;
+    case 7:
+      BlockFixed<7>(tile, tile_w, w, w_tap, w_row, y, y_row, nrows, width, d);
+      return;
+    default:
+      for (int64_t r = 0; r < nrows; ++r) {
+        RowGeneric(y + r * y_row, tile + r * tile_w, tile_w * d, w + r * w_row, w_tap, width, d, k);
+      }
+  }
+}
+
+struct UnitIndex {
+  int64_t n, g, row0, nrows;
+};
+
+DFM_INLINE UnitIndex Locate(const Problem& p, int64_t unit) {
+  const int64_t b = unit % p.blocks;
+  const int64_t rest = unit / p.blocks;
+  const int64_t row0 = b * p.rows;
+  return UnitIndex{rest / p.groups, rest % p.groups, row0, std::min(p.rows, p.height - row0)};
+}
+
+// float32 unit: W rows are read in place (the group's block stays in cache
+// across its C/G channels), Y is written in place.
+DFM_HOT void UnitF32(const Problem& p, int64_t unit, float* tile) {
+  const UnitIndex u = Locate(p, unit);
+  const int64_t plane = p.height * p.width;
+  const int64_t kk = p.k * p.k;
+  const int64_t c0 = u.g * p.per_group;
+  const float* x = static_cast<const float*>(p.x) + (u.n * p.channels + c0) * plane;
+  const float* w = static_cast<const float*>(p.w) + (u.n * p.groups + u.g) * kk * plane +
+                   u.row0 * p.width;
+  float* y = static_cast<float*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width;
+  const int64_t tile_w = p.tile_width();
+  for (int64_t ci = 0; ci < p.per_group; ++ci) {
+    FillTile(tile, x + ci * plane, p.height, p.width, u.row0 - p.pad, u.nrows + 2 * p.pad, p.pad);
+    Block(tile, tile_w, w, plane, p.width, y + ci * plane, p.width, u.nrows, p.width, p.dilation,
+          p.k);
+  }
+}
+
+// float16 unit: the block's W rows are converted to float once per group,
+// each channel is computed into a float row block and converted back.
+DFM_HOT void UnitF16(const Problem& p, int64_t unit, float* tile, float* wbuf, float* ybuf) {
+  const UnitIndex u = Locate(p, unit);
+  const int64_t plane = p.height * p.width;
+  const int64_t kk = p.k * p.k;
+  const int64_t c0 = u.g * p.per_group;
+  const int64_t block = u.nrows * p.width;
+  const half_t* x = static_cast<const half_t*>(p.x) + (u.n * p.channels + c0) * plane;
+  const half_t* w = static_cast<const half_t*>(p.w) + (u.n * p.groups + u.g) * kk * plane +
+                    u.row0 * p.width;
+  half_t* y = static_cast<half_t*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width;
+  for (int64_t t = 0; t < kk; ++t) {
+    const half_t* DFM_RESTRICT src = w + t * plane;
+    float* DFM_RESTRICT dst = wbuf + t * block;
+    for (int64_t e = 0; e < block; ++e) dst[e] = HalfToFloat(src[e]);
+  }
+  const int64_t tile_w = p.tile_width();
+  for (int64_t ci = 0; ci < p.per_group; ++ci) {
+    FillTile(tile, x + ci * plane, p.height, p.width, u.row0 - p.pad, u.nrows + 2 * p.pad, p.pad);
+    Block(tile, tile_w, wbuf, block, p.width, ybuf, p.width, u.nrows, p.width, p.dilation, p.k);
+    half_t* DFM_RESTRICT dst = y + ci * plane;
+    const float* DFM_RESTRICT src = ybuf;
+    for (int64_t e = 0; e < block; ++e) dst[e] = FloatToHalf(src[e]);
+  }
+}
+
+// Per-thread scratch, grown on demand and kept for the thread's lifetime.
+struct Scratch {
+  std::vector<float> tile, wbuf, ybuf;
+};
+
+void RunUnit(void* data, size_t unit) noexcept {
+  auto* p = static_cast<Problem*>(data);
+  try {
+    thread_local Scratch scratch;
+    const auto tile_size = static_cast<size_t>(p->tile_rows() * p->tile_width());
+    if (scratch.tile.size() < tile_size) scratch.tile.resize(tile_size);
+    if (p->half) {
+      const auto block = static_cast<size_t>(p->rows * p->width);
+      const auto wsize = block * static_cast<size_t>(p->k * p->k);
+      if (scratch.wbuf.size() < wsize) scratch.wbuf.resize(wsize);
+      if (scratch.ybuf.size() < block) scratch.ybuf.resize(block);
+      UnitF16(*p, static_cast<int64_t>(unit), scratch.tile.data(), scratch.wbuf.data(),
+              scratch.ybuf.data());
+    } else {
+      UnitF32(*p, static_cast<int64_t>(unit), scratch.tile.data());
+    }
+  } catch (...) {  // std::bad_alloc: reported by Compute, never thrown into ORT
+    p->failed.store(true);
+  }
+}
+
+// Rows per work unit: large blocks for G = C (nothing to reuse, fewer tile
+// borders), about 2048 pixels when a group's W block is reused across its
+// channels (K*K*2048 floats stay in L2), and at least 16 units when the shape
+// allows so the thread pool can balance them.
+void ChooseBlocks(Problem& p) {
+  const int64_t target = (p.per_group == 1 && !p.half) ? 16384 : 2048;
+  int64_t rows = std::max<int64_t>(1, std::min(p.height, target / std::max<int64_t>(1, p.width)));
+  auto blocks_for = [&](int64_t r) { return (p.height + r - 1) / r; };
+  while (rows > 1 && p.batch * p.groups * blocks_for(rows) < 16) rows = (rows + 1) / 2;
+  p.rows = rows;
+  p.blocks = blocks_for(rows);
+}
+
+// ---------------------------------------------------------------------------
+// ORT plumbing.
+
+OrtStatus* Fail(OrtErrorCode code, const std::string& message) {
+  return g_api->CreateStatus(code, (std::string(kOpName) + ": " + message).c_str());
+}
+
+std::string ShapeText(const std::vector<int64_t>& dims) {
+  std::string s = "(";
+  for (size_t i = 0; i < dims.size(); ++i) {
+    if (i) s += ", ";
+    s += std::to_string(dims[i]);
+  }
+  return s + ")";
+}
+
+// Shape and element type of an input tensor.
+OrtStatus* InputInfo(const OrtKernelContext* ctx, size_t index, const OrtValue** value,
+                     std::vector<int64_t>* dims, ONNXTensorElementDataType* type) {
+  if (OrtStatus* s = g_api->KernelContext_GetInput(ctx, index, value)) return s;
+  if (*value == nullptr) return Fail(ORT_INVALID_ARGUMENT, "input " + std::to_string(index) + " is missing");
+  OrtTensorTypeAndShapeInfo* info = nullptr;
+  if (OrtStatus* s = g_api->GetTensorTypeAndShape(*value, &info)) return s;
+  size_t rank = 0;
+  OrtStatus* s = g_api->GetDimensionsCount(info, &rank);
+  if (!s) {
+    dims->assign(rank, 0);
+    s = g_api->GetDimensions(info, dims->data(), rank);
+  }
+  if (!s) s = g_api->GetTensorElementType(info, type);
+  g_api->ReleaseTensorTypeAndShapeInfo(info);
+  return s;
+}
+
+// Reads an int attribute, or `fallback` when the node does not carry it.
+OrtStatus* IntAttribute(const OrtKernelInfo* info, const char* name, int64_t fallback, int64_t* out) {
+  OrtStatus* s = g_api->KernelInfoGetAttribute_int64(info, name, out);
+  if (!s) return nullptr;
+  g_api->ReleaseStatus(s);
+  // Not an int: tell a wrongly typed attribute apart from an absent one.
+  float f = 0.0f;
+  size_t size = 0;
+  OrtStatus* as_float = g_api->KernelInfoGetAttribute_float(info, name, &f);
+  OrtStatus* as_string = as_float ? g_api->KernelInfoGetAttribute_string(info, name, nullptr, &size) : nullptr;
+  const bool present = as_float == nullptr || as_string == nullptr;
+  if (as_float) g_api->ReleaseStatus(as_float);
+  if (as_string) g_api->ReleaseStatus(as_string);
+  if (present) {
+    return Fail(ORT_INVALID_ARGUMENT, std::string("attribute ") + name +
+                                          " must be an int (ONNX AttributeProto type INT)");
+  }
+  *out = fallback;
+  return nullptr;
+}
+
+struct Kernel {
+  int64_t k = 3;
+  int64_t dilation = 1;
+  bool half = false;
+};
+
+struct OpDef {
+  OrtCustomOp op;
+  ONNXTensorElementDataType type;
+};
+
+OrtStatus* ORT_API_CALL CreateKernel(const OrtCustomOp* op, const OrtApi*, const OrtKernelInfo* info,
+                                     void** kernel) noexcept {
+  try {
+    int64_t k = 3, dilation = 1;
+    if (OrtStatus* s = IntAttribute(info, "kernel_size", 3, &k)) return s;
+    if (OrtStatus* s = IntAttribute(info, "dilation", 1, &dilation)) return s;
+    if (k < 1 || k % 2 == 0) {
+      return Fail(ORT_INVALID_ARGUMENT,
+                  "attribute kernel_size must be an odd integer >= 1, got " + std::to_string(k));
+    }
+    if (dilation < 1) {
+      return Fail(ORT_INVALID_ARGUMENT,
+                  "attribute dilation must be an integer >= 1, got " + std::to_string(dilation));
+    }
+    if ((k - 1) / 2 > INT32_MAX / dilation) {
+      return Fail(ORT_INVALID_ARGUMENT, "kernel_size * dilation is too large");
+    }
+    auto* kern = new Kernel;
+    kern->k = k;
+    kern->dilation = dilation;
+    kern->half = reinterpret_cast<const OpDef*>(op)->type == ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16;
+    *kernel = kern;
+    return nullptr;
+  } catch (const std::bad_alloc&) {
+    return Fail(ORT_FAIL, "out of memory creating the kernel");
+  }
+}
+
+OrtStatus* Compute(const Kernel& kern, OrtKernelContext* ctx) {
+  size_t count = 0;
+  if (OrtStatus* s = g_api->KernelContext_GetInputCount(ctx, &count)) return s;
+  if (count != 2) {
+    return Fail(ORT_INVALID_ARGUMENT, "expects 2 inputs (X, W), got " + std::to_string(count));
+  }
+  const OrtValue* xv = nullptr;
+  const OrtValue* wv = nullptr;
+  std::vector<int64_t> xd, wd;
+  ONNXTensorElementDataType xt{}, wt{};
+  if (OrtStatus* s = InputInfo(ctx, 0, &xv, &xd, &xt)) return s;
+  if (OrtStatus* s = InputInfo(ctx, 1, &wv, &wd, &wt)) return s;
+  const ONNXTensorElementDataType want =
+      kern.half ? ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16 : ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT;
+  if (xt != want || wt != want) {
+    return Fail(ORT_INVALID_ARGUMENT, "X and W must both be float32 or both float16");
+  }
+  if (xd.size() != 4) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "input X must be 4-D (N, C, H, W), got shape " + ShapeText(xd));
+  }
+  if (wd.size() != 4) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "input W must be 4-D (N, G*K*K, H, W), got shape " + ShapeText(wd));
+  }
+  const int64_t kk = kern.k * kern.k;
+  if (wd[0] != xd[0]) {
+    return Fail(ORT_INVALID_ARGUMENT, "batch mismatch: X " + ShapeText(xd) + " has N=" +
+                                          std::to_string(xd[0]) + ", W " + ShapeText(wd) +
+                                          " has N=" + std::to_string(wd[0]));
+  }
+  if (wd[2] != xd[2] || wd[3] != xd[3]) {
+    return Fail(ORT_INVALID_ARGUMENT, "spatial size mismatch: X " + ShapeText(xd) + " is " +
+                                          std::to_string(xd[2]) + "x" + std::to_string(xd[3]) +
+                                          ", W " + ShapeText(wd) + " is " +
+                                          std::to_string(wd[2]) + "x" + std::to_string(wd[3]));
+  }
+  if (wd[1] % kk != 0 || wd[1] == 0) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "W has " + std::to_string(wd[1]) +
+                    " channels, not a positive multiple of kernel_size^2 = " + std::to_string(kk) +
+                    " (W must be (N, G*K*K, H, W) with K = kernel_size = " +
+                    std::to_string(kern.k) + ")");
+  }
+  const int64_t groups = wd[1] / kk;
+  if (xd[1] % groups != 0) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "X has C=" + std::to_string(xd[1]) + " channels, not divisible by the G=" +
+                    std::to_string(groups) + " kernel groups of W (" + std::to_string(wd[1]) +
+                    " channels / kernel_size^2 " + std::to_string(kk) + ")");
+  }
+
+  OrtValue* yv = nullptr;
+  if (OrtStatus* s = g_api->KernelContext_GetOutput(ctx, 0, xd.data(), xd.size(), &yv)) return s;
+  if (xd[0] == 0 || xd[1] == 0 || xd[2] == 0 || xd[3] == 0) return nullptr;
+
+  Problem p;
+  p.batch = xd[0];
+  p.channels = xd[1];
+  p.height = xd[2];
+  p.width = xd[3];
+  p.groups = groups;
+  p.per_group = xd[1] / groups;
+  p.k = kern.k;
+  p.dilation = kern.dilation;
+  p.pad = (kern.k - 1) / 2 * kern.dilation;
+  p.half = kern.half;
+  void* xdata = nullptr;
+  void* wdata = nullptr;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(xv), &xdata)) return s;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(wv), &wdata)) return s;
+  if (OrtStatus* s = g_api->GetTensorMutableData(yv, &p.y)) return s;
+  p.x = xdata;
+  p.w = wdata;
+  ChooseBlocks(p);
+
+  if (OrtStatus* s = g_api->KernelContext_ParallelFor(ctx, RunUnit, static_cast<size_t>(p.units()),
+                                                      0, &p)) {
+    return s;
+  }
+  if (p.failed.load()) return Fail(ORT_FAIL, "out of memory for the per-thread scratch buffers");
+  return nullptr;
+}
+
+OrtStatus* ORT_API_CALL KernelCompute(void* kernel, OrtKernelContext* ctx) noexcept {
+  try {
+    return Compute(*static_cast<const Kernel*>(kernel), ctx);
+  } catch (const std::bad_alloc&) {
+    return Fail(ORT_FAIL, "out of memory");
+  }
+}
+
+void ORT_API_CALL KernelDestroy(void* kernel) noexcept { delete static_cast<Kernel*>(kernel); }
+
+const char* ORT_API_CALL GetName(const OrtCustomOp*) noexcept { return kOpName; }
+const char* ORT_API_CALL GetExecutionProviderType(const OrtCustomOp*) noexcept {
+  return "CPUExecutionProvider";
+}
+ONNXTensorElementDataType ORT_API_CALL GetIoType(const OrtCustomOp* op, size_t) noexcept {
+  return reinterpret_cast<const OpDef*>(op)->type;
+}
+size_t ORT_API_CALL GetInputTypeCount(const OrtCustomOp*) noexcept { return 2; }
+size_t ORT_API_CALL GetOutputTypeCount(const OrtCustomOp*) noexcept { return 1; }
+OrtCustomOpInputOutputCharacteristic ORT_API_CALL GetCharacteristic(const OrtCustomOp*, size_t) noexcept {
+  return INPUT_OUTPUT_REQUIRED;
+}
+OrtMemType ORT_API_CALL GetInputMemoryType(const OrtCustomOp*, size_t) noexcept {
+  return OrtMemTypeDefault;
+}
+int ORT_API_CALL GetVariadicMinArity(const OrtCustomOp*) noexcept { return 1; }
+int ORT_API_CALL GetVariadicHomogeneity(const OrtCustomOp*) noexcept { return 1; }
+int ORT_API_CALL GetStartVersion(const OrtCustomOp*) noexcept { return 1; }
+int ORT_API_CALL GetEndVersion(const OrtCustomOp*) noexcept { return INT_MAX; }
+
+// One OrtCustomOp per element type under the same name: ORT merges them into
+// one schema (X, W and Y of one type) and picks the kernel by the input types.
+OpDef MakeOp(ONNXTensorElementDataType type) {
+  OpDef def;
+  std::memset(&def.op, 0, sizeof(def.op));
+  def.type = type;
+  OrtCustomOp& op = def.op;
+  op.version = kApiVersion;
+  op.GetName = GetName;
+  op.GetExecutionProviderType = GetExecutionProviderType;
+  op.GetInputType = GetIoType;
+  op.GetInputTypeCount = GetInputTypeCount;
+  op.GetOutputType = GetIoType;
+  op.GetOutputTypeCount = GetOutputTypeCount;
+  op.KernelDestroy = KernelDestroy;
+  op.GetInputCharacteristic = GetCharacteristic;
+  op.GetOutputCharacteristic = GetCharacteristic;
+  op.GetInputMemoryType = GetInputMemoryType;
+  op.GetVariadicInputMinArity = GetVariadicMinArity;
+  op.GetVariadicInputHomogeneity = GetVariadicHomogeneity;
+  op.GetVariadicOutputMinArity = GetVariadicMinArity;
+  op.GetVariadicOutputHomogeneity = GetVariadicHomogeneity;
+  op.CreateKernelV2 = CreateKernel;
+  op.KernelComputeV2 = KernelCompute;
+  op.GetStartVersion = GetStartVersion;
+  op.GetEndVersion = GetEndVersion;
+  return def;
+}
+
+// The domain is created once and shared by every session options object the
+// library is registered with; it must outlive all sessions, so it is never
+// released (the library is never unloaded while ORT may still use it).
+OpDef g_float_op;
+OpDef g_half_op;
+OrtCustomOpDomain* g_domain = nullptr;
+std::mutex g_domain_mutex;
+
+OrtStatus* Domain(OrtCustomOpDomain** out) {
+  std::lock_guard<std::mutex> lock(g_domain_mutex);
+  if (g_domain == nullptr) {
+    g_float_op = MakeOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT);
+    g_half_op = MakeOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16);
+    OrtCustomOpDomain* domain = nullptr;
+    if (OrtStatus* s = g_api->CreateCustomOpDomain(kDomain, &domain)) return s;
+    OrtStatus* s = g_api->CustomOpDomain_Add(domain, &g_float_op.op);
+    if (!s) s = g_api->CustomOpDomain_Add(domain, &g_half_op.op);
+    if (s) {
+      g_api->ReleaseCustomOpDomain(domain);
+      return s;
+    }
+    g_domain = domain;
+  }
+  *out = g_domain;
+  return nullptr;
+}
+
+}  // namespace
+
+extern "C" __attribute__((visibility("default"))) OrtStatus* ORT_API_CALL
+RegisterCustomOps(OrtSessionOptions* options, const OrtApiBase* api_base) {
+  const OrtApi* api = api_base->GetApi(kApiVersion);
+  if (api == nullptr) {
+    // Too old a runtime: API version 1 always exists and can still make a status.
+    const OrtApi* v1 = api_base->GetApi(1);
+    const std::string message =
+        std::string("dfm custom-op library: onnxruntime ") + api_base->GetVersionString() +
+        " is too old; DynamicChannelwiseConv needs onnxruntime >= 1.17 (pip install -U onnxruntime)";
+    return v1 ? v1->CreateStatus(ORT_FAIL, message.c_str()) : nullptr;
+  }
+  g_api = api;
+  try {
+    OrtCustomOpDomain* domain = nullptr;
+    if (OrtStatus* s = Domain(&domain)) return s;
+    return g_api->AddCustomOpDomain(options, domain);
+  } catch (...) {
+    return g_api->CreateStatus(ORT_FAIL, "dfm custom-op library: registration failed (out of memory)");
+  }
+}
