@@ -46,6 +46,9 @@
 
 #include <onnxruntime_c_api.h>
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
 #include <algorithm>
 #include <atomic>
 #include <climits>
@@ -138,6 +141,55 @@ inline half_t FloatToHalf(float v) {
 }
 #endif
 
+// Row conversions. On x86-64 an F16C version (8 values per instruction) is
+// picked at run time when the CPU has it; GCC does not vectorise the scalar
+// _Float16 conversions. Both round to nearest even, so they agree bit for bit.
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define DFM_F16C_DISPATCH 1
+__attribute__((target("avx,f16c"))) void HalfRowToFloatF16C(const half_t* src, float* dst,
+                                                              int64_t n) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m128i h = _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i));
+    _mm256_storeu_ps(dst + i, _mm256_cvtph_ps(h));
+  }
+  for (; i < n; ++i) dst[i] = HalfToFloat(src[i]);
+}
+
+__attribute__((target("avx,f16c"))) void FloatRowToHalfF16C(const float* src, half_t* dst,
+                                                              int64_t n) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m128i h = _mm256_cvtps_ph(_mm256_loadu_ps(src + i), _MM_FROUND_TO_NEAREST_INT);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + i), h);
+  }
+  for (; i < n; ++i) dst[i] = FloatToHalf(src[i]);
+}
+
+bool HasF16C() {
+  static const bool has = [] {
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx") && __builtin_cpu_supports("f16c");
+  }();
+  return has;
+}
+#endif
+
+void HalfRowToFloat(const half_t* DFM_RESTRICT src, float* DFM_RESTRICT dst, int64_t n) {
+#if defined(DFM_F16C_DISPATCH)
+  if (HasF16C()) return HalfRowToFloatF16C(src, dst, n);
+#endif
+  for (int64_t i = 0; i < n; ++i) dst[i] = HalfToFloat(src[i]);
+}
+
+void FloatRowToHalf(const float* DFM_RESTRICT src, half_t* DFM_RESTRICT dst, int64_t n) {
+#if defined(DFM_F16C_DISPATCH)
+  if (HasF16C()) return FloatRowToHalfF16C(src, dst, n);
+#endif
+  for (int64_t i = 0; i < n; ++i) dst[i] = FloatToHalf(src[i]);
+}
+
 // ---------------------------------------------------------------------------
 // The problem of one Compute call, shared (read-only) by all work units.
 
@@ -179,7 +231,7 @@ DFM_INLINE void FillTile(float* DFM_RESTRICT tile, const T* DFM_RESTRICT plane, 
     if constexpr (sizeof(T) == sizeof(float)) {
       std::memcpy(mid, src, static_cast<size_t>(width) * sizeof(float));
     } else {
-      for (int64_t c = 0; c < width; ++c) mid[c] = HalfToFloat(src[c]);
+      HalfRowToFloat(src, mid, width);
     }
   }
 }
@@ -296,18 +348,12 @@ DFM_HOT void UnitF16(const Problem& p, int64_t unit, float* tile, float* wbuf, f
   const half_t* w = static_cast<const half_t*>(p.w) + (u.n * p.groups + u.g) * kk * plane +
                     u.row0 * p.width;
   half_t* y = static_cast<half_t*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width;
-  for (int64_t t = 0; t < kk; ++t) {
-    const half_t* DFM_RESTRICT src = w + t * plane;
-    float* DFM_RESTRICT dst = wbuf + t * block;
-    for (int64_t e = 0; e < block; ++e) dst[e] = HalfToFloat(src[e]);
-  }
+  for (int64_t t = 0; t < kk; ++t) HalfRowToFloat(w + t * plane, wbuf + t * block, block);
   const int64_t tile_w = p.tile_width();
   for (int64_t ci = 0; ci < p.per_group; ++ci) {
     FillTile(tile, x + ci * plane, p.height, p.width, u.row0 - p.pad, u.nrows + 2 * p.pad, p.pad);
     Block(tile, tile_w, wbuf, block, p.width, ybuf, p.width, u.nrows, p.width, p.dilation, p.k);
-    half_t* DFM_RESTRICT dst = y + ci * plane;
-    const float* DFM_RESTRICT src = ybuf;
-    for (int64_t e = 0; e < block; ++e) dst[e] = FloatToHalf(src[e]);
+    FloatRowToHalf(ybuf, y + ci * plane, block);
   }
 }
 
