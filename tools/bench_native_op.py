@@ -3,7 +3,8 @@ standard-ONNX-op decompositions, at RTFNet-50's five fusion-point shapes.
 
 Shapes: a 320x480 input, batch 1, C=64 at 160x240, 256 at 80x120, 512 at 40x60,
 1024 at 20x30 and 2048 at 10x15, each with G = C (one kernel per channel) and
-G = C/16, K = 3, d = 1. Every method runs with the same number of threads (ORT
+G = C/16, K = 3, d = 1 (plus, marked *, BRIEF §8's C=256 at 40x60, outside the
+totals). Every method runs with the same number of threads (ORT
 intra-op threads / torch.set_num_threads); the figures are medians of --runs
 timed calls after --warmup untimed ones, in milliseconds. Not run by CI.
 
@@ -49,6 +50,7 @@ SHAPES: list[tuple[int, int, int]] = [
     (1024, 20, 30),
     (2048, 10, 15),
 ]
+BRIEF_SHAPE = (256, 40, 60)  # BRIEF §8's measurement shape: printed with a *, not in the totals
 K = 3
 DILATION = 1
 ORT_METHODS = ("native", "ort-slice-sum", "ort-slice-add", "ort-im2col")
@@ -266,6 +268,9 @@ def main(argv: list[str] | None = None) -> int:
                 totals[m] += res[m]
             print(f"{f'{c}x{h}x{w}':>16} " + " ".join(f"{res[m]:13.3f}" for m in METHODS))
         print(f"{'total':>16} " + " ".join(f"{totals[m]:13.3f}" for m in METHODS))
+        c, h, w = BRIEF_SHAPE
+        res = bench_shape(c, h, w, group_of(c), args.threads, args.runs, args.warmup, library)
+        print(f"{f'{c}x{h}x{w}*':>16} " + " ".join(f"{res[m]:13.3f}" for m in METHODS))
         best_std = min(ORT_METHODS[1:], key=lambda m: totals[m])
         print(f"native vs torch-unfold: {totals['torch-unfold'] / totals['native']:.2f}x, "
               f"vs torch-slices: {totals['torch-slices'] / totals['native']:.2f}x, "

@@ -38,7 +38,7 @@
 //   * work units run on ONNX Runtime's own intra-op thread pool through
 //     KernelContext_ParallelFor; the split depends only on the shapes, so
 //     results are bit-identical for any intra_op_num_threads.
-//   * on x86-64 the hot functions are built twice (GCC/Clang target_clones):
+//   * on x86-64 the hot functions are built twice (GCC target_clones):
 //     an x86-64-v3 (AVX2, FMA, F16C) version and a baseline version, picked
 //     at load time, so the distributable build (-march=x86-64-v2) stays fast.
 //     -DDFM_NO_TARGET_CLONES (used with the opt-in -march=native build)
@@ -71,7 +71,9 @@ constexpr const char* kOpName = "DynamicChannelwiseConv";
 
 const OrtApi* g_api = nullptr;
 
-#if defined(__x86_64__) && defined(__GNUC__) && defined(__linux__) && !defined(DFM_NO_TARGET_CLONES)
+// GCC only (Clang spells the x86-64-v3 clone differently): Clang builds the baseline.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__) && \
+    !defined(DFM_NO_TARGET_CLONES)
 #define DFM_HOT __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else
 #define DFM_HOT
