@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 ort = pytest.importorskip("onnxruntime")
+pytest.importorskip("onnx")  # builds the test graphs (the export extra)
 
 from onnx import TensorProto, helper  # noqa: E402
 
