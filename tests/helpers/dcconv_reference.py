@@ -42,3 +42,21 @@ def dynamic_channelwise_conv_ref(
                 tap = xp[:, ch, i * dilation:i * dilation + h, j * dilation:j * dilation + wd]
                 out[:, ch] += tap * w[:, gi * k * k + i * k + j]
     return out
+
+
+def dynamic_channelwise_conv_unfold(x, w, kernel_size: int = 3, dilation: int = 1):
+    """torch ``F.unfold`` reference of the same op (tests and benchmarks only).
+
+    Materialises the (N, C, K*K, H*W) im2col buffer, multiplies it with the
+    kernels broadcast per group and sums over the taps.
+    """
+    import torch.nn.functional as F
+
+    n, c, h, wd = x.shape
+    taps = kernel_size * kernel_size
+    g = w.shape[1] // taps
+    pad = (kernel_size - 1) // 2 * dilation
+    cols = F.unfold(x, kernel_size, dilation=dilation, padding=pad)  # (N, C*K*K, H*W)
+    cols = cols.view(n, g, c // g, taps, h * wd)
+    kern = w.reshape(n, g, 1, taps, h * wd)
+    return (cols * kern).sum(dim=3).view(n, c, h, wd)

@@ -1,0 +1,142 @@
+"""Model metadata (BRIEF §9): the keys a runtime needs to feed and read a model.
+
+The same keys live in ONNX ``metadata_props`` (string values: scalars as
+text, lists as JSON) and in checkpoints (native values). This module imports
+neither torch nor onnx, so the runtime on a board can use it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from typing import Any
+
+from edge.errors import InputError
+
+__all__ = ["METADATA_KEYS", "ModelMetadata"]
+
+#: The required keys, in BRIEF §9's order.
+METADATA_KEYS: tuple[str, ...] = (
+    "setup", "depth", "second_modality", "second_channels", "input_height", "input_width",
+    "class_names", "rgb_mean", "rgb_std", "second_mean", "second_std", "form",
+    "dfm_op_version",
+)
+
+# string-valued keys stored verbatim (a setup named "1" must stay a string)
+_TEXT_KEYS = frozenset({"setup", "second_modality", "form"})
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelMetadata:
+    """What a consumer of a model file needs to know about it.
+
+    Attributes:
+        setup: setup name (``A``..``G``, ``fusenet``, ``dfm-fusenet``, or a label).
+        depth: encoder depth (ResNet depth; 16 for FuseNet's VGG16).
+        second_modality: name of the second input (BRIEF §9).
+        second_channels: channels of the second input.
+        input_height, input_width: the input size the model was built or
+            exported for (pixels); a dynamic-size ONNX export accepts others
+            that are multiples of 32.
+        class_names: one per output channel of ``logits``.
+        rgb_mean, rgb_std: normalisation of RGB values in [0, 1].
+        second_mean, second_std: per-channel normalisation of the second input.
+        form: ``torch`` (checkpoint) or the ONNX form ``custom`` /
+            ``standard`` / ``tensorrt``.
+        dfm_op_version: version of the dynamic channel-wise op contract.
+        extra: optional keys (``precision``, ``config`` ...) kept verbatim.
+    """
+
+    setup: str
+    depth: int
+    second_modality: str
+    second_channels: int
+    input_height: int
+    input_width: int
+    class_names: tuple[str, ...]
+    rgb_mean: tuple[float, ...]
+    rgb_std: tuple[float, ...]
+    second_mean: tuple[float, ...]
+    second_std: tuple[float, ...]
+    form: str
+    dfm_op_version: int
+    extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def num_classes(self) -> int:
+        return len(self.class_names)
+
+    # ------------------------------------------------------------------ native dicts
+    def to_dict(self) -> dict[str, Any]:
+        """Native-typed dict of the required keys plus ``extra`` (checkpoint form)."""
+        out: dict[str, Any] = {}
+        for key in METADATA_KEYS:
+            value = getattr(self, key)
+            out[key] = list(value) if isinstance(value, tuple) else value
+        out.update(self.extra)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "metadata") -> ModelMetadata:
+        """Build from a native dict; InputError naming missing or malformed keys."""
+        missing = [k for k in METADATA_KEYS if k not in data]
+        if missing:
+            raise InputError(f"{source} lacks the metadata key(s) {', '.join(missing)}; "
+                             f"re-export the model with edge-export")
+        try:
+            return cls(
+                setup=str(data["setup"]), depth=int(data["depth"]),
+                second_modality=str(data["second_modality"]),
+                second_channels=int(data["second_channels"]),
+                input_height=int(data["input_height"]), input_width=int(data["input_width"]),
+                class_names=tuple(str(v) for v in data["class_names"]),
+                rgb_mean=tuple(float(v) for v in data["rgb_mean"]),
+                rgb_std=tuple(float(v) for v in data["rgb_std"]),
+                second_mean=tuple(float(v) for v in data["second_mean"]),
+                second_std=tuple(float(v) for v in data["second_std"]),
+                form=str(data["form"]), dfm_op_version=int(data["dfm_op_version"]),
+                extra={k: v for k, v in data.items() if k not in METADATA_KEYS},
+            )
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{source} has a malformed metadata value ({exc}); re-export "
+                             f"the model with edge-export") from None
+
+    # ------------------------------------------------------------------ ONNX strings
+    def to_props(self) -> dict[str, str]:
+        """String-valued dict for ONNX ``metadata_props``."""
+        return {k: v if isinstance(v, str) else json.dumps(v) for k, v in self.to_dict().items()}
+
+    @classmethod
+    def from_props(cls, props: Mapping[str, str], *, source: str = "model") -> ModelMetadata:
+        """Parse ONNX ``metadata_props`` written by :meth:`to_props`."""
+        data: dict[str, Any] = {}
+        for key, text in props.items():
+            if key in _TEXT_KEYS:
+                data[key] = text
+                continue
+            try:
+                data[key] = json.loads(text)
+            except (TypeError, ValueError):
+                data[key] = text
+        return cls.from_dict(data, source=source)
+
+    @classmethod
+    def from_config(cls, cfg: Any, *, form: str, op_version: int,
+                    extra: Mapping[str, Any] | None = None) -> ModelMetadata:
+        """Metadata of a :class:`edge.config.ModelConfig` (torch-free import).
+
+        ``op_version`` is ``kernels.DFM_OP_VERSION`` (passed in, so this module
+        does not import the torch op).
+        """
+        from edge.config import resolved_second_norm
+
+        mean, std = resolved_second_norm(cfg)
+        return cls(
+            setup=cfg.setup, depth=cfg.depth, second_modality=cfg.second_modality,
+            second_channels=cfg.second_channels, input_height=cfg.input_height,
+            input_width=cfg.input_width, class_names=tuple(cfg.class_names),
+            rgb_mean=tuple(cfg.rgb_mean), rgb_std=tuple(cfg.rgb_std),
+            second_mean=mean, second_std=std, form=form, dfm_op_version=op_version,
+            extra=dict(extra or {}),
+        )
