@@ -1,0 +1,111 @@
+"""An ONNX Runtime runner: validated ``infer(feed) -> outputs`` with recorded timings.
+
+Input names, shapes and dtypes come from the session, never hard-coded; a
+feed that does not match gets a one-line :class:`InputError`. Each call's
+wall time (monotonic clock) is appended to ``timings_ms``, which the profiler
+and the pipeline consume.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from edge.errors import InputError
+from edge.metadata import ModelMetadata
+from edge.runtime.session import create_session
+
+__all__ = ["OrtRunner", "TensorSpec"]
+
+_ORT_TYPES = {"tensor(float)": np.float32, "tensor(float16)": np.float16,
+              "tensor(double)": np.float64, "tensor(int64)": np.int64,
+              "tensor(int32)": np.int32, "tensor(uint8)": np.uint8, "tensor(int8)": np.int8,
+              "tensor(bool)": np.bool_}
+
+
+@dataclasses.dataclass(frozen=True)
+class TensorSpec:
+    """Name, shape (int for static dims, str/None for dynamic ones) and dtype."""
+
+    name: str
+    shape: tuple[Any, ...]
+    dtype: np.dtype
+
+    def check(self, array: np.ndarray) -> None:
+        if array.dtype != self.dtype:
+            raise InputError(f"input {self.name!r} is {array.dtype}; the model expects "
+                             f"{np.dtype(self.dtype).name}")
+        if array.ndim != len(self.shape) or any(
+                isinstance(want, int) and want != got
+                for want, got in zip(self.shape, array.shape)):
+            want = tuple(d if isinstance(d, int) else "?" for d in self.shape)
+            raise InputError(f"input {self.name!r} has shape {tuple(array.shape)}; the model "
+                             f"expects {want}")
+
+
+def _spec(node) -> TensorSpec:
+    shape = tuple(d if isinstance(d, int) else (d or None) for d in node.shape)
+    return TensorSpec(node.name, shape, np.dtype(_ORT_TYPES.get(node.type, np.float32)))
+
+
+class OrtRunner:
+    """Run a model file (or an existing session) with validated feeds.
+
+    Args:
+        model: ``.onnx`` path or an ``onnxruntime.InferenceSession``.
+        providers, threads: passed to :func:`edge.runtime.create_session`.
+
+    Attributes:
+        inputs, outputs: :class:`TensorSpec` lists from the session.
+        metadata: the model's :class:`ModelMetadata`, or None when the file
+            has none (a graph not written by edge-export).
+        timings_ms: wall time of every :meth:`infer` call.
+    """
+
+    def __init__(self, model: str | os.PathLike[str] | Any, *,
+                 providers: Sequence[str] | None = None, threads: int | None = None) -> None:
+        if isinstance(model, (str, os.PathLike)):
+            self.session = create_session(model, providers=providers, threads=threads)
+            self.path = str(model)
+        else:
+            self.session = model
+            self.path = "<session>"
+        self.inputs = [_spec(i) for i in self.session.get_inputs()]
+        self.outputs = [_spec(o) for o in self.session.get_outputs()]
+        props = self.session.get_modelmeta().custom_metadata_map
+        self.metadata = ModelMetadata.from_props(props, source=self.path) if props else None
+        self.timings_ms: list[float] = []
+
+    @property
+    def providers(self) -> list[str]:
+        return list(self.session.get_providers())
+
+    def __enter__(self) -> OrtRunner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def check_feed(self, feed: Mapping[str, np.ndarray]) -> None:
+        """Raise InputError unless ``feed`` has exactly the model's inputs, shapes, dtypes."""
+        names = {s.name for s in self.inputs}
+        missing = sorted(names - set(feed))
+        extra = sorted(set(feed) - names)
+        if missing or extra:
+            raise InputError(f"model inputs are {sorted(names)}; feed is missing {missing} "
+                             f"and has unknown {extra}")
+        for spec in self.inputs:
+            spec.check(np.asarray(feed[spec.name]))
+
+    def infer(self, feed: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Run once; returns output name -> array. Records the wall time."""
+        self.check_feed(feed)
+        t0 = time.perf_counter()
+        values = self.session.run(None, dict(feed))
+        self.timings_ms.append((time.perf_counter() - t0) * 1e3)
+        return {spec.name: v for spec, v in zip(self.outputs, values)}

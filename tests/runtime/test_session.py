@@ -1,0 +1,76 @@
+"""The session factory and runner: providers, native library, one-line errors."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from edge.errors import InputError
+from edge.runtime import OrtRunner, create_session, read_model_header, select_providers
+
+
+def test_providers_default_order_and_unknown_ones():
+    assert select_providers()[-1] == "CPUExecutionProvider"
+    assert select_providers(["cpu"]) == ["CPUExecutionProvider"]
+    with pytest.raises(InputError, match="'cuda' is not available"):
+        select_providers(["cuda"])
+
+
+def test_corrupt_and_missing_models_are_one_line_input_errors(tmp_path):
+    with pytest.raises(InputError, match="does not exist"):
+        create_session(tmp_path / "none.onnx")
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"\x08\x07garbage that is not protobuf \xff\xff\xff")
+    with pytest.raises(InputError, match="not a valid ONNX model") as err:
+        create_session(junk)
+    assert "\n" not in str(err.value)
+    empty = tmp_path / "empty.onnx"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match="empty"):
+        create_session(empty)
+
+
+def test_header_reader_matches_onnx(tiny_exports):
+    import onnx
+
+    path = tiny_exports["custom"].path
+    header = read_model_header(path)
+    proto = onnx.load(str(path), load_external_data=False)
+    assert header.opsets == {o.domain: o.version for o in proto.opset_import}
+    assert header.metadata == {p.key: p.value for p in proto.metadata_props}
+    assert header.producer == "dfm-edge"
+
+
+def test_wrong_feed_shapes_and_names_are_named(tiny_exports):
+    runner = OrtRunner(tiny_exports["standard"].path)
+    good = {"rgb": np.zeros((1, 3, 64, 96), np.float32),
+            "second": np.zeros((1, 1, 64, 96), np.float32)}
+    assert runner.infer(good)["logits"].shape == (1, 3, 64, 96)
+    assert len(runner.timings_ms) == 1
+    with pytest.raises(InputError, match=r"'rgb' has shape \(1, 3, 60, 96\).*\(1, 3, 64, 96\)"):
+        runner.infer({**good, "rgb": np.zeros((1, 3, 60, 96), np.float32)})
+    with pytest.raises(InputError, match="float64"):
+        runner.infer({**good, "second": np.zeros((1, 1, 64, 96))})
+    with pytest.raises(InputError, match="missing"):
+        runner.infer({"rgb": good["rgb"]})
+
+
+def test_missing_native_library_names_the_build_command(tiny_exports, tmp_path):
+    """No cached library and no compiler: a BackendError with the command, exit path clean."""
+    env = dict(os.environ, DFM_EDGE_CACHE=str(tmp_path / "cache"), CXX="/nonexistent/c++",
+               PATH="/nonexistent")
+    code = ("import sys\n"
+            "from edge.runtime import create_session\n"
+            "from edge.errors import BackendError\n"
+            "try:\n"
+            f"    create_session({str(tiny_exports['custom'].path)!r})\n"
+            "except BackendError as e:\n"
+            "    print(e); sys.exit(3)\n")
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert proc.returncode == 3, proc.stderr
+    msg = proc.stdout.strip()
+    assert "dfm custom op" in msg and "edge-kernels build-op" in msg and "\n" not in msg
