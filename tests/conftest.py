@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.helpers.tiny import H, TINY, W
+from tests.helpers.tiny import TINY, H, W
 
 
 @pytest.fixture(scope="session")

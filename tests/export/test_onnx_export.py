@@ -15,7 +15,7 @@ from edge.models import build_model, save_checkpoint
 from edge.runtime import OrtRunner, read_model_header
 from export import check_tensorrt, export_onnx
 from export.dynamic_channelwise import register_schema
-from tests.helpers.tiny import H, TINY, W
+from tests.helpers.tiny import TINY, H, W
 
 
 def _torch_logits(model, feed):
