@@ -1,0 +1,51 @@
+"""Network outputs -> class probabilities, class map and overlays (numpy + OpenCV, no torch).
+
+Logits are the raw network output (BRIEF §9); probabilities are their
+softmax over the class axis. Upsampling to the source resolution is
+bilinear on the probabilities (then argmax), so class borders are smooth
+rather than blocky.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["CLASS_COLOURS", "class_map", "overlay", "softmax", "to_source_resolution"]
+
+#: RGB colours of the GMRP classes in overlays: background (unchanged), drivable, anomaly.
+CLASS_COLOURS: dict[int, tuple[int, int, int]] = {1: (0, 200, 70), 2: (230, 30, 30)}
+
+
+def softmax(logits: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Numerically stable softmax; (K, H, W) or (N, K, H, W) float -> float32."""
+    z = logits.astype(np.float32) - logits.max(axis=axis, keepdims=True)
+    np.exp(z, out=z)
+    z /= z.sum(axis=axis, keepdims=True)
+    return z
+
+
+def to_source_resolution(probs: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(K, h, w) probabilities -> (K, height, width), bilinear, renormalised."""
+    if probs.shape[1:] == (height, width):
+        return probs
+    up = np.stack([cv2.resize(p, (width, height), interpolation=cv2.INTER_LINEAR)
+                   for p in probs])
+    up /= np.maximum(up.sum(axis=0, keepdims=True), 1e-12)
+    return up.astype(np.float32, copy=False)
+
+
+def class_map(probs: np.ndarray) -> np.ndarray:
+    """(K, H, W) probabilities or logits -> (H, W) uint8 class ids (argmax)."""
+    return probs.argmax(axis=0).astype(np.uint8)
+
+
+def overlay(rgb: np.ndarray, classes: np.ndarray, alpha: float = 0.45) -> np.ndarray:
+    """Blend the class colours into an (H, W, 3) uint8 RGB image; returns a new image."""
+    out = rgb.copy()
+    for cls, colour in CLASS_COLOURS.items():
+        mask = classes == cls
+        if mask.any():
+            blended = (1 - alpha) * out[mask].astype(np.float32) + alpha * np.asarray(colour)
+            out[mask] = blended.astype(np.uint8)
+    return out

@@ -1,0 +1,33 @@
+"""Post-processing: softmax, upsampling, class maps and overlays."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edge.postprocess import CLASS_COLOURS, class_map, overlay, softmax, to_source_resolution
+
+
+def test_softmax_matches_the_definition_and_is_stable():
+    logits = np.array([[[1000.0]], [[1001.0]], [[999.0]]], dtype=np.float32)
+    p = softmax(logits)
+    e = np.exp(np.array([-1.0, 0.0, -2.0]))
+    np.testing.assert_allclose(p[:, 0, 0], e / e.sum(), rtol=1e-6)
+
+
+def test_upsampled_probabilities_sum_to_one_and_keep_the_argmax_of_flat_regions():
+    probs = np.zeros((3, 4, 6), np.float32)
+    probs[1, :, :3] = 1.0
+    probs[2, :, 3:] = 1.0
+    up = to_source_resolution(probs, 8, 12)
+    np.testing.assert_allclose(up.sum(0), 1.0, rtol=1e-5)
+    classes = class_map(up)
+    assert classes.dtype == np.uint8 and (classes[:, :5] == 1).all() and (classes[:, 7:] == 2).all()
+
+
+def test_overlay_tints_only_labelled_pixels():
+    rgb = np.full((2, 2, 3), 100, np.uint8)
+    classes = np.array([[0, 1], [2, 0]], np.uint8)
+    out = overlay(rgb, classes, alpha=0.5)
+    assert (out[0, 0] == 100).all() and (out[1, 1] == 100).all()
+    np.testing.assert_array_equal(out[0, 1], (np.array([100] * 3) + CLASS_COLOURS[1]) // 2)
+    assert rgb[0, 1, 0] == 100  # input untouched
