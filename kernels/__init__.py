@@ -23,6 +23,25 @@ _LAZY: dict[str, str] = {
     "dynamic_channelwise_conv": "kernels.dynamic_channelwise",
     "DFM_OP_VERSION": "kernels.dynamic_channelwise",
     "custom_op_library": "kernels.native",
+    # geometry: camera, disparity transformation, second modalities, numba start-up
+    "Intrinsics": "kernels.camera",
+    "DTOptions": "kernels.transform",
+    "DTResult": "kernels.transform",
+    "transform_disparity": "kernels.transform",
+    "MODALITY_CHANNELS": "kernels.modalities",
+    "MODALITY_DEFAULT_NORM": "kernels.modalities",
+    "ModalityResult": "kernels.modalities",
+    "coefficient_of_variation": "kernels.modalities",
+    "compute_modality": "kernels.modalities",
+    "depth_to_disparity": "kernels.modalities",
+    "disparity_to_depth": "kernels.modalities",
+    "elevation": "kernels.modalities",
+    "hha": "kernels.modalities",
+    "surface_normals": "kernels.modalities",
+    "cache_dir": "kernels.jit",
+    "configure_cache": "kernels.jit",
+    "cuda_available": "kernels.jit",
+    "precompile": "kernels.precompile",
 }
 
 __all__ = sorted(_LAZY)
