@@ -1,0 +1,53 @@
+"""kernels/transform_cuda.py under numba's CUDA simulator: same results as the CPU kernels.
+
+numba reads NUMBA_ENABLE_CUDASIM when it is imported, so the comparison runs
+in a subprocess (tests/helpers/cuda_parity.py) with the variable set.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def simulated() -> dict:
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
+    proc = subprocess.run([sys.executable, "-m", "tests.helpers.cuda_parity"], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
+def test_simulator_is_seen_as_a_cuda_device(simulated):
+    assert simulated["cuda_available"] is True
+    assert simulated["auto_device"] == "cuda"        # auto picks CUDA when numba sees one
+
+
+def test_vdisparity_histogram_with_atomics_equals_cpu(simulated):
+    assert simulated["hist_equal"] and simulated["hist_count"] > 300
+
+
+def test_road_sums_block_reduction_equals_cpu(simulated):
+    assert simulated["sums_n"] > 50
+    assert simulated["sums_rel_err"] < 1e-12
+
+
+def test_apply_and_normals_equal_cpu(simulated):
+    assert simulated["apply_max_diff"] <= 1e-6 and simulated["mask_equal"]
+    assert simulated["normals_max_diff"] <= 1e-6
+
+
+def test_whole_transform_on_cuda_equals_cpu(simulated):
+    assert simulated["dt_status"] == ["ok", "ok"] and simulated["dt_device"] == "cuda"
+    assert simulated["dt_roll_diff"] <= 1e-6
+    assert simulated["dt_tdisp_max_diff"] <= 1e-3
+    assert simulated["dt_mask_diff"] <= 2
+    assert simulated["dt_roll_error_deg"] < 2.0      # a sane fit even at 24x32
