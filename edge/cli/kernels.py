@@ -1,18 +1,38 @@
-"""edge-kernels: build and inspect the project's kernels (native ONNX Runtime op library)."""
+"""edge-kernels: build and inspect the project's kernels (numba geometry kernels,
+native ONNX Runtime op library)."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
+from collections.abc import Callable
 
 from edge.cli import run_cli
-from edge.errors import BackendError
+from edge.errors import BackendError, InputError
 
 EPILOG = """\
 examples:
+  edge-kernels precompile                    # compile the numba geometry kernels into the cache
+  edge-kernels precompile --cache-dir /var/cache/dfm-edge/numba
+  edge-kernels info --json                   # numba version, cache dir, CUDA availability
   edge-kernels build-op                      # build (or find) the native op library, print its path
   edge-kernels build-op --force --verbose    # rebuild, showing the commands
   edge-kernels build-op --include-dir /opt/onnxruntime/include
+"""
+
+PRECOMPILE_EPILOG = """\
+Compiles every numba geometry kernel (transformed disparity, normals, elevation, HHA,
+depth <-> disparity) for the float32 signatures the pipeline uses and stores the machine
+code in numba's cache, so the first frame after boot pays no JIT. The cache directory is
+--cache-dir, else $DFM_EDGE_NUMBA_CACHE, else $NUMBA_CACHE_DIR, else numba's default
+(__pycache__ beside the kernel sources). The pipeline must use the same directory:
+export DFM_EDGE_NUMBA_CACHE=<dir> for it too.
+
+examples:
+  edge-kernels precompile
+  DFM_EDGE_NUMBA_CACHE=/var/cache/dfm-edge/numba edge-kernels precompile --cuda
 """
 
 BUILD_OP_EPILOG = """\
@@ -26,13 +46,33 @@ examples:
   ORT_INCLUDE_DIR=$HOME/onnxruntime-linux-x64-1.20.1/include edge-kernels build-op --force
 """
 
+_Sub = "argparse._SubParsersAction[argparse.ArgumentParser]"
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="edge-kernels", description=__doc__, epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+def _add_precompile(sub: _Sub) -> None:
+    p = sub.add_parser(
+        "precompile", help="compile the numba geometry kernels ahead of time",
+        description="Compile (or load from numba's cache) every geometry kernel.",
+        epilog=PRECOMPILE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--cache-dir", metavar="DIR", default=None,
+                   help="numba cache directory (default: $DFM_EDGE_NUMBA_CACHE or numba's)")
+    p.add_argument("--cuda", action="store_true",
+                   help="also compile the CUDA kernels (needs a GPU or NUMBA_ENABLE_CUDASIM=1)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(handler=_precompile)
+
+
+def _add_info(sub: _Sub) -> None:
+    p = sub.add_parser(
+        "info", help="print numba version, cache directory and CUDA availability",
+        description="What the geometry kernels will run with on this machine.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  edge-kernels info\n  edge-kernels info --json\n")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(handler=_info)
+
+
+def _add_build_op(sub: _Sub) -> None:
     b = sub.add_parser(
         "build-op", help="build the native DynamicChannelwiseConv library for ONNX Runtime",
         description="Build the native DynamicChannelwiseConv ONNX Runtime library (or find "
@@ -46,7 +86,82 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--verbose", action="store_true",
                    help="print the apt and compiler commands and their output (stderr)")
     b.set_defaults(handler=_build_op)
+
+
+# one function per subcommand: it adds its subparser and sets ``handler``
+SUBCOMMANDS: tuple[Callable[[_Sub], None], ...] = (_add_precompile, _add_info, _add_build_op)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="edge-kernels", description=__doc__, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in SUBCOMMANDS:
+        add(sub)
     return p
+
+
+def _precompile(args: argparse.Namespace) -> int:
+    from edge._kernels import kernels
+
+    if args.cache_dir is not None:
+        try:
+            kernels.configure_cache(args.cache_dir)
+        except OSError as exc:
+            raise InputError(f"--cache-dir {args.cache_dir}: cannot create or write it "
+                             f"({exc.strerror}); pick a writable directory") from None
+    if args.cuda and not kernels.cuda_available():
+        raise InputError("--cuda: numba sees no CUDA GPU; drop --cuda, or set "
+                         "NUMBA_ENABLE_CUDASIM=1 to use the simulator")
+    report = kernels.precompile(cuda=args.cuda)
+    if args.json:
+        json.dump(report, sys.stdout, indent=2)
+        print()
+        return 0
+    n_sig = sum(len(sigs) for sigs in report["kernels"].values())
+    print(f"{len(report['kernels'])} kernels ready ({n_sig} signatures"
+          f"{', CUDA too' if report['cuda'] else ''}; compiled or loaded from the cache) "
+          f"in {report['seconds']:.1f} s")
+    print(f"cache: {report['cache_dir']}")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    import numba
+
+    from edge._kernels import kernels
+
+    cuda = kernels.cuda_available()
+    device = None
+    if cuda:
+        from numba import cuda as numba_cuda
+
+        device = str(numba_cuda.get_current_device().name)
+        if isinstance(device, bytes):
+            device = device.decode()
+    cache = kernels.cache_dir()
+    info = {
+        "numba": numba.__version__,
+        "threads": numba.config.NUMBA_NUM_THREADS,
+        "threading_layer": numba.config.THREADING_LAYER,
+        "cache_dir": str(cache) if cache else None,
+        "cache_env": os.environ.get("DFM_EDGE_NUMBA_CACHE"),
+        "cuda_available": cuda,
+        "cuda_simulator": os.environ.get("NUMBA_ENABLE_CUDASIM", "0") == "1",
+        "cuda_device": device,
+    }
+    if args.json:
+        json.dump(info, sys.stdout, indent=2)
+        print()
+        return 0
+    print(f"numba {info['numba']}, {info['threads']} threads "
+          f"(threading layer: {info['threading_layer']})")
+    print(f"cache dir: {info['cache_dir'] or '__pycache__ beside the kernel sources (default)'}"
+          + (f"  [DFM_EDGE_NUMBA_CACHE={info['cache_env']}]" if info["cache_env"] else ""))
+    print(f"CUDA: {'yes, ' + str(device) if cuda else 'no'}"
+          + (" (simulator)" if info["cuda_simulator"] else ""))
+    return 0
 
 
 def _build_op(args: argparse.Namespace) -> int:
