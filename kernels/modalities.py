@@ -73,14 +73,16 @@ MODALITY_CHANNELS: dict[str, int] = {
 }
 
 # Per-channel (mean, std) over all pixels (invalid zeros included, as the network sees
-# them) of 50 default synthetic scenes (edge-synth, 320x480) and the two real GMRP frames
-# (cropped 690x920), equal weight per frame; computed by tools/modality_stats.py.
+# them) of 50 default synthetic scenes (SceneConfig(), 320x480, seeds 0-49) and the two
+# real GMRP frames (cropped 690x920), every frame weighted equally, with the default
+# DTOptions; reproduce with `python tools/modality_stats.py`. Models store their own
+# values in their metadata; these are the defaults for new configs.
 MODALITY_DEFAULT_NORM: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
-    "tdisp": ((24.0,), (12.0,)),
-    "disparity": ((12.0,), (10.0,)),
-    "normal": ((0.0, -0.4, -0.4), (0.3, 0.45, 0.35)),
-    "elevation": ((0.3,), (0.6,)),
-    "hha": ((12.0, 0.3, 0.5), (10.0, 0.6, 0.6)),
+    "tdisp": ((28.8,), (16.6,)),
+    "disparity": ((10.4,), (11.6,)),
+    "normal": ((-0.00405, -0.0472, -0.0245), (0.585, 0.62, 0.257)),
+    "elevation": ((0.727,), (1.18,)),
+    "hha": ((10.4, 0.727, 1.19), (11.6, 1.18, 0.975)),
 }
 
 

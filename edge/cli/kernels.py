@@ -46,10 +46,7 @@ examples:
   ORT_INCLUDE_DIR=$HOME/onnxruntime-linux-x64-1.20.1/include edge-kernels build-op --force
 """
 
-_Sub = "argparse._SubParsersAction[argparse.ArgumentParser]"
-
-
-def _add_precompile(sub: _Sub) -> None:
+def _add_precompile(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "precompile", help="compile the numba geometry kernels ahead of time",
         description="Compile (or load from numba's cache) every geometry kernel.",
@@ -62,7 +59,7 @@ def _add_precompile(sub: _Sub) -> None:
     p.set_defaults(handler=_precompile)
 
 
-def _add_info(sub: _Sub) -> None:
+def _add_info(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "info", help="print numba version, cache directory and CUDA availability",
         description="What the geometry kernels will run with on this machine.",
@@ -72,7 +69,7 @@ def _add_info(sub: _Sub) -> None:
     p.set_defaults(handler=_info)
 
 
-def _add_build_op(sub: _Sub) -> None:
+def _add_build_op(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser(
         "build-op", help="build the native DynamicChannelwiseConv library for ONNX Runtime",
         description="Build the native DynamicChannelwiseConv ONNX Runtime library (or find "
@@ -89,7 +86,8 @@ def _add_build_op(sub: _Sub) -> None:
 
 
 # one function per subcommand: it adds its subparser and sets ``handler``
-SUBCOMMANDS: tuple[Callable[[_Sub], None], ...] = (_add_precompile, _add_info, _add_build_op)
+SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_precompile, _add_info, _add_build_op)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -156,7 +154,7 @@ def _info(args: argparse.Namespace) -> int:
         print()
         return 0
     print(f"numba {info['numba']}, {info['threads']} threads "
-          f"(threading layer: {info['threading_layer']})")
+          f"(threading layer requested: {info['threading_layer']})")
     print(f"cache dir: {info['cache_dir'] or '__pycache__ beside the kernel sources (default)'}"
           + (f"  [DFM_EDGE_NUMBA_CACHE={info['cache_env']}]" if info["cache_env"] else ""))
     print(f"CUDA: {'yes, ' + str(device) if cuda else 'no'}"

@@ -26,6 +26,7 @@ Every reader is a sized, indexable sequence of :class:`edge.data.frame.Frame`
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import json
 import os
@@ -295,15 +296,16 @@ class SyntheticDataset(GMRPDataset):
     def _load(self, name: str) -> Frame:
         frame = super()._load(name)
         entry = self._frames.get(name)
+        extra: dict[str, Any] = {}
         if name in self._right:
-            frame.right = _read_rgb(self._right[name])
+            extra["right"] = _read_rgb(self._right[name])
         if entry is not None:
-            frame.truth = FrameTruth(roll=float(entry["roll"]),
-                                     coeffs=(float(entry["coeffs"][0]),
-                                             float(entry["coeffs"][1])),
-                                     pose=CameraPose(**entry["pose"]))
-            frame.timestamp = entry.get("timestamp")
-        return frame
+            extra["truth"] = FrameTruth(roll=float(entry["roll"]),
+                                        coeffs=(float(entry["coeffs"][0]),
+                                                float(entry["coeffs"][1])),
+                                        pose=CameraPose(**entry["pose"]))
+            extra["timestamp"] = entry.get("timestamp")
+        return dataclasses.replace(frame, **extra)      # re-validates the shapes
 
 
 # ----------------------------------------------------------------------------- KITTI
