@@ -45,8 +45,10 @@ The project's reading of the algorithm, stage by stage:
    residual of the previous fit divided by the standard deviation of a unit
    normal truncated to its window, i.e. a consistent estimate of the noise
    std. It stops early once the model moves less than ``convergence``
-   pixels at every image corner. With ``roll`` given (fixed rig) every fit
-   keeps ``theta`` and solves ``a`` only.
+   pixels at every image corner. The coarse fit and the refits sum every
+   ``fit_stride``-th row and column (default 2: a quarter of the pixels, for
+   speed); a last fit with the final window uses every pixel. With ``roll``
+   given (fixed rig) every fit keeps ``theta`` and solves ``a`` only.
 5. **Transform**: ``D_t = max(D_o - f + delta, epsilon)`` on valid pixels,
    ``0`` on invalid ones (0, NaN, inf, negative), so a valid pixel never
    reads as invalid. ``delta`` is pinned (default 30 px, as in the public
@@ -103,6 +105,9 @@ class DTOptions:
         line_tolerance: half-width of the Hough window and of the coarse
             road band around the line, pixels.
         refine_iterations: maximum number of refits on inliers.
+        fit_stride: the coarse fit and the refits visit every fit_stride-th
+            row and column; one last fit on all pixels follows (1 = all
+            pixels throughout).
         start_sigma: inlier window of the first refit, in sigmas.
         sigma_step: the window shrinks by this many sigmas per refit.
         inlier_sigma: final (smallest) inlier window, in sigmas.
@@ -129,6 +134,7 @@ class DTOptions:
     coarse_step: int = 4
     line_tolerance: float = 1.5
     refine_iterations: int = 8
+    fit_stride: int = 2
     start_sigma: float = 2.5
     sigma_step: float = 1.0
     inlier_sigma: float = 1.5
@@ -157,7 +163,7 @@ class DTOptions:
         positive = ("epsilon", "max_disparity", "bin_width", "min_slope", "line_tolerance",
                     "inlier_sigma", "mask_sigma", "min_inlier_tolerance", "convergence",
                     "max_abs_roll", "max_residual_std", "n_slopes", "coarse_step",
-                    "min_cell_count", "min_pixels")
+                    "min_cell_count", "min_pixels", "fit_stride")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"DTOptions.{name}={getattr(self, name)!r} must be > 0")
@@ -209,7 +215,8 @@ class DTResult:
         status: ``"ok"`` or ``"degraded: <reason>"``.
         delta: the delta used, pixels.
         line: (c0, c1) of the v-disparity road line ``d = c0 + c1 v``, or None.
-        iterations: refits run after the coarse fit.
+        iterations: refits run after the coarse fit (the final all-pixel fit
+            of ``fit_stride > 1`` not counted).
         device: ``"cpu"`` or ``"cuda"``.
     """
 
@@ -320,18 +327,21 @@ def _hough_cells(hist: np.ndarray, min_cell: int) -> tuple[np.ndarray, np.ndarra
 
 @njit(cache=True, parallel=True, fastmath={"reassoc"})
 def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
-               max_d: float) -> np.ndarray:
+               max_d: float, stride: int) -> np.ndarray:
     """The ten road sums over valid pixels with ``|d - f| <= tol``.
 
     ``f = (q0 + pv vc) + pu uc`` with centred coordinates ``uc = u - (W-1)/2``,
-    ``vc = v - (H-1)/2``. Returns (10,) float64: n, Su, Sv, Sd, Su2, Sv2,
-    Sdu, Sdv, Suv, Sdd (in centred coordinates).
+    ``vc = v - (H-1)/2``; only every ``stride``-th row and column (from 0)
+    is visited. Returns (10,) float64: n, Su, Sv, Sd, Su2, Sv2, Sdu, Sdv,
+    Suv, Sdd (in centred coordinates).
     """
     h, w = disp.shape
     u0 = (w - 1) / 2.0
     v0 = (h - 1) / 2.0
-    rows = np.zeros((h, 6))
-    for v in prange(h):
+    n_rows = (h + stride - 1) // stride
+    rows = np.zeros((n_rows, 6))
+    for i in prange(n_rows):
+        v = i * stride
         vc = v - v0
         base = q0 + pv * vc
         n = 0.0
@@ -340,7 +350,7 @@ def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
         su2 = 0.0
         sdu = 0.0
         sdd = 0.0
-        for u in range(w):
+        for u in range(0, w, stride):
             d = np.float64(disp[v, u])
             uc = u - u0
             r = d - (base + pu * uc)
@@ -351,26 +361,26 @@ def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
                 su2 += uc * uc
                 sdu += d * uc
                 sdd += d * d
-        rows[v, 0] = n
-        rows[v, 1] = su
-        rows[v, 2] = sd
-        rows[v, 3] = su2
-        rows[v, 4] = sdu
-        rows[v, 5] = sdd
+        rows[i, 0] = n
+        rows[i, 1] = su
+        rows[i, 2] = sd
+        rows[i, 3] = su2
+        rows[i, 4] = sdu
+        rows[i, 5] = sdd
     out = np.zeros(10)
-    for v in range(h):
-        vc = v - v0
-        n, su, sd = rows[v, 0], rows[v, 1], rows[v, 2]
+    for i in range(n_rows):
+        vc = i * stride - v0
+        n, su, sd = rows[i, 0], rows[i, 1], rows[i, 2]
         out[0] += n
         out[1] += su
         out[2] += vc * n
         out[3] += sd
-        out[4] += rows[v, 3]
+        out[4] += rows[i, 3]
         out[5] += vc * vc * n
-        out[6] += rows[v, 4]
+        out[6] += rows[i, 4]
         out[7] += vc * sd
         out[8] += vc * su
-        out[9] += rows[v, 5]
+        out[9] += rows[i, 5]
     return out
 
 
@@ -475,8 +485,8 @@ class _CpuBackend:
 
     @staticmethod
     def road_sums(handle: np.ndarray, q0: float, pu: float, pv: float, tol: float,
-                  max_d: float) -> np.ndarray:
-        return _road_sums(handle, q0, pu, pv, tol, max_d)
+                  max_d: float, stride: int) -> np.ndarray:
+        return _road_sums(handle, q0, pu, pv, tol, max_d, stride)
 
     @staticmethod
     def apply(handle: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps: float,
@@ -604,7 +614,7 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
 
     def fallback(reason: str, line: tuple[float, float] | None = None) -> DTResult:
         # constant model at the mean valid disparity: f = mean, a1 = 0
-        sums = backend.road_sums(handle, 0.0, 0.0, 0.0, math.inf, max_d)
+        sums = backend.road_sums(handle, 0.0, 0.0, 0.0, math.inf, max_d, 1)
         mean = float(sums[3] / sums[0]) if sums[0] > 0 else 0.0
         return finish(mean, 0.0, 0.0, roll if roll is not None else 0.0, 0.0, math.nan, 0,
                       f"degraded: {reason}", line, 0)
@@ -619,14 +629,19 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     c0, c1 = line
     # coarse road: the band around the v-disparity line (a plane with pu = 0)
     q0, pu, pv = c0 + c1 * v0, 0.0, c1
-    tol = opts.line_tolerance
-    ratio = 1.0                 # std of the noise kept by the window, in sigmas (coarse: none)
-    k_used = math.inf           # window of the current fit, in sigmas
+    tol, ratio = opts.line_tolerance, 1.0     # window; noise std it keeps (coarse: none)
+    k_used = math.inf                         # window of the current fit, in sigmas
     fit = None
     corners = np.array([[-u0, -v0], [u0, -v0], [-u0, v0], [u0, v0]])
+
+    def window(k: float, sigma: float) -> tuple[float, float]:
+        tol = min(max(k * sigma, opts.min_inlier_tolerance), opts.max_inlier_tolerance)
+        return tol, (_truncated_std_ratio(tol / sigma) if sigma > 0 else 1.0)
+
+    stride = opts.fit_stride
     for it in range(opts.refine_iterations + 1):
-        sums = backend.road_sums(handle, q0, pu, pv, tol, max_d)
-        new = _solve(sums, roll) if sums[0] >= opts.min_pixels else None
+        sums = backend.road_sums(handle, q0, pu, pv, tol, max_d, stride)
+        new = _solve(sums, roll) if sums[0] * stride * stride >= opts.min_pixels else None
         if new is None:
             if fit is None:
                 return fallback("road fit is singular or has too few pixels "
@@ -643,10 +658,16 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
         if it == opts.refine_iterations or (
                 moved < opts.convergence and k_used == opts.inlier_sigma):
             break
-        k = max(opts.inlier_sigma, opts.start_sigma - it * opts.sigma_step)
-        tol = min(max(k * sigma, opts.min_inlier_tolerance), opts.max_inlier_tolerance)
-        ratio = _truncated_std_ratio(tol / sigma) if sigma > 0 else 1.0
-        k_used = k
+        k_used = max(opts.inlier_sigma, opts.start_sigma - it * opts.sigma_step)
+        tol, ratio = window(k_used, sigma)
+    if stride > 1:                              # the final fit sees every pixel
+        tol, ratio = window(opts.inlier_sigma, sigma)
+        sums = backend.road_sums(handle, q0, pu, pv, tol, max_d, 1)
+        new = _solve(sums, roll) if sums[0] >= opts.min_pixels else None
+        if new is not None:
+            theta, q0, a1, msr = new
+            pu, pv = -a1 * math.sin(theta), a1 * math.cos(theta)
+            n_in, sigma = int(sums[0]), math.sqrt(msr) / ratio
     status = "ok"
     if a1 < opts.min_slope / 2:
         status = (f"degraded: flat road model (a1={a1:.3g} px/px < min_slope/2); "

@@ -59,13 +59,14 @@ def _k_vdisparity(disp, inv_bin, n_bins, max_d, hist):  # noqa: ANN001
 
 
 @cuda.jit
-def _k_road_sums(disp, q0, pu, pv, tol, max_d, out):  # noqa: ANN001
+def _k_road_sums(disp, q0, pu, pv, tol, max_d, stride, out):  # noqa: ANN001
     terms = cuda.shared.array((10, _THREADS), float64)
-    u, v = cuda.grid(2)
+    j, i = cuda.grid(2)
+    u, v = j * stride, i * stride
     tid = cuda.threadIdx.y * cuda.blockDim.x + cuda.threadIdx.x
     h, w = disp.shape
-    for i in range(10):
-        terms[i, tid] = 0.0
+    for k in range(10):
+        terms[k, tid] = 0.0
     if v < h and u < w:
         d = float64(disp[v, u])
         uc = u - (w - 1) / 2.0
@@ -83,16 +84,16 @@ def _k_road_sums(disp, q0, pu, pv, tol, max_d, out):  # noqa: ANN001
             terms[8, tid] = uc * vc
             terms[9, tid] = d * d
     cuda.syncthreads()
-    stride = _THREADS // 2
-    while stride > 0:
-        if tid < stride:
-            for i in range(10):
-                terms[i, tid] += terms[i, tid + stride]
+    half = _THREADS // 2
+    while half > 0:
+        if tid < half:
+            for k in range(10):
+                terms[k, tid] += terms[k, tid + half]
         cuda.syncthreads()
-        stride //= 2
+        half //= 2
     if tid == 0:
-        for i in range(10):
-            cuda.atomic.add(out, i, terms[i, 0])
+        for k in range(10):
+            cuda.atomic.add(out, k, terms[k, 0])
 
 
 @cuda.jit
@@ -216,12 +217,14 @@ def vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float) -> n
 
 
 def road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
-              max_d: float) -> np.ndarray:
+              max_d: float, stride: int) -> np.ndarray:
     """(10,) float64 road sums (see ``transform._road_sums``)."""
     d = _to_device(disp)
     out = cuda.to_device(np.zeros(10, np.float64))
-    _k_road_sums[_grid(d.shape), _BLOCK](d, float(q0), float(pu), float(pv), float(tol),
-                                         float(max_d), out)
+    h, w = d.shape
+    grid = _grid(((h + stride - 1) // stride, (w + stride - 1) // stride))
+    _k_road_sums[grid, _BLOCK](d, float(q0), float(pu), float(pv), float(tol), float(max_d),
+                               int(stride), out)
     return out.copy_to_host()
 
 

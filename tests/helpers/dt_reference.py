@@ -106,14 +106,16 @@ def hough_line_ref(hist: np.ndarray, opts: DTOptions) -> tuple[float, float] | N
 
 
 def road_sums_ref(d: np.ndarray, q0: float, pu: float, pv: float, tol: float,
-                  max_d: float) -> tuple[np.ndarray, np.ndarray]:
+                  max_d: float, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Ten sums (n, Su, Sv, Sd, Su2, Sv2, Sdu, Sdv, Suv, Sdd) and the selection mask.
 
-    Centred coordinates; selection ``valid & d < max_d & |d - f| <= tol``.
+    Centred coordinates; selection ``valid & d < max_d & |d - f| <= tol`` on
+    every ``stride``-th row and column (the mask has the subsampled shape).
     """
     h, w = d.shape
-    uc = np.arange(w, dtype=np.float64)[None, :] - (w - 1) / 2.0
-    vc = np.arange(h, dtype=np.float64)[:, None] - (h - 1) / 2.0
+    uc = np.arange(0, w, stride, dtype=np.float64)[None, :] - (w - 1) / 2.0
+    vc = np.arange(0, h, stride, dtype=np.float64)[:, None] - (h - 1) / 2.0
+    d = d[::stride, ::stride]
     d64 = d.astype(np.float64)
     with np.errstate(invalid="ignore"):
         r = d64 - ((q0 + pv * vc) + pu * uc)
@@ -232,9 +234,15 @@ def transform_ref(d: np.ndarray, opts: DTOptions | None = None,
     fit = None
     theta = a1 = sigma = 0.0
     n_in = it_done = 0
+    stride = opts.fit_stride
+
+    def window(k: float, sigma: float) -> tuple[float, float]:
+        tol = min(max(k * sigma, opts.min_inlier_tolerance), opts.max_inlier_tolerance)
+        return tol, (_truncated_std(tol / sigma) if sigma > 0 else 1.0)
+
     for it in range(opts.refine_iterations + 1):
-        sums, _ = road_sums_ref(d, q0, pu, pv, tol, max_d)
-        new = closed_form(sums, roll) if sums[0] >= opts.min_pixels else None
+        sums, _ = road_sums_ref(d, q0, pu, pv, tol, max_d, stride)
+        new = closed_form(sums, roll) if sums[0] * stride**2 >= opts.min_pixels else None
         if new is None:
             if fit is None:
                 return fallback("singular road fit", line)
@@ -250,10 +258,16 @@ def transform_ref(d: np.ndarray, opts: DTOptions | None = None,
         if it == opts.refine_iterations or (moved < opts.convergence
                                             and k_used == opts.inlier_sigma):
             break
-        k = max(opts.inlier_sigma, opts.start_sigma - it * opts.sigma_step)
-        tol = min(max(k * sigma, opts.min_inlier_tolerance), opts.max_inlier_tolerance)
-        ratio = _truncated_std(tol / sigma) if sigma > 0 else 1.0
-        k_used = k
+        k_used = max(opts.inlier_sigma, opts.start_sigma - it * opts.sigma_step)
+        tol, ratio = window(k_used, sigma)
+    if stride > 1:
+        tol, ratio = window(opts.inlier_sigma, sigma)
+        sums, _ = road_sums_ref(d, q0, pu, pv, tol, max_d, 1)
+        new = closed_form(sums, roll) if sums[0] >= opts.min_pixels else None
+        if new is not None:
+            theta, q0, a1, msr = new
+            pu, pv = -a1 * math.sin(theta), a1 * math.cos(theta)
+            n_in, sigma = int(sums[0]), math.sqrt(msr) / ratio
     status = "ok"
     if a1 < opts.min_slope / 2:
         status = "degraded: flat road model"

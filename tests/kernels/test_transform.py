@@ -77,7 +77,7 @@ def test_closed_form_minimises_the_energy():
         d = d.astype(np.float32)
         assert d.min() > 0
         theta, coeffs = ref.fit_road_model(d, np.ones(d.shape, bool))
-        got = kernels.transform_disparity(d, device="cpu", refine_iterations=0,
+        got = kernels.transform_disparity(d, device="cpu", refine_iterations=0, fit_stride=1,
                                           line_tolerance=1e3, max_inlier_tolerance=1e3)
         grid = np.linspace(theta_true - 0.02, theta_true + 0.02, 4001)
         energies = []

@@ -36,8 +36,8 @@ def test_vdisparity_histogram_with_atomics_equals_cpu(simulated):
 
 
 def test_road_sums_block_reduction_equals_cpu(simulated):
-    assert simulated["sums_n"] > 50
-    assert simulated["sums_rel_err"] < 1e-12
+    assert simulated["sums_n_1"] > 50 and simulated["sums_n_2"] > 12
+    assert simulated["sums_rel_err_1"] < 1e-12 and simulated["sums_rel_err_2"] < 1e-12
 
 
 def test_apply_and_normals_equal_cpu(simulated):
