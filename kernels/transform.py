@@ -600,11 +600,15 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     hist = backend.vdisparity(handle, 1.0 / opts.bin_width, opts.n_bins, max_d)
     n_fit = int(hist.sum(dtype=np.int64))
 
+    def window(k: float, sigma: float) -> tuple[float, float]:
+        """Inlier window of k sigmas (clipped) and the noise std it keeps, in sigmas."""
+        tol = min(max(k * sigma, opts.min_inlier_tolerance), opts.max_inlier_tolerance)
+        return tol, (_truncated_std_ratio(tol / sigma) if sigma > 0 else 1.0)
+
     def finish(q0: float, pu: float, pv: float, theta: float, a1: float, sigma: float,
                inliers: int, status: str, line: tuple[float, float] | None,
                iterations: int) -> DTResult:
-        tol = -1.0 if not math.isfinite(sigma) else min(
-            max(opts.mask_sigma * sigma, opts.min_inlier_tolerance), opts.max_inlier_tolerance)
+        tol = window(opts.mask_sigma, sigma)[0] if math.isfinite(sigma) else -1.0
         tdisp, mask = backend.apply(handle, q0, pu, pv, opts.delta, opts.epsilon, tol, max_d)
         a0 = q0 - pu * u0 - pv * v0
         return DTResult(tdisp=tdisp, roll=float(theta), coeffs=(float(a0), float(a1)),
@@ -633,11 +637,6 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     k_used = math.inf                         # window of the current fit, in sigmas
     fit = None
     corners = np.array([[-u0, -v0], [u0, -v0], [-u0, v0], [u0, v0]])
-
-    def window(k: float, sigma: float) -> tuple[float, float]:
-        tol = min(max(k * sigma, opts.min_inlier_tolerance), opts.max_inlier_tolerance)
-        return tol, (_truncated_std_ratio(tol / sigma) if sigma > 0 else 1.0)
-
     stride = opts.fit_stride
     for it in range(opts.refine_iterations + 1):
         sums = backend.road_sums(handle, q0, pu, pv, tol, max_d, stride)
