@@ -48,12 +48,15 @@ def _dispatchers() -> dict[str, list[str]]:
     return out
 
 
-def precompile(*, cuda: bool | None = False) -> dict[str, Any]:
+def precompile(*, cuda: bool | None = None) -> dict[str, Any]:
     """Compile, or load from numba's cache, every geometry kernel.
 
+    Also probes CUDA once (``kernels.cuda_available()``, ~0.2 s the first
+    time), so a later ``device="auto"`` call pays nothing either.
+
     Args:
-        cuda: also compile the CUDA kernels; None = when a CUDA device is
-            available, False = CPU only.
+        cuda: True: also compile the CUDA kernels; None (default): when a
+            CUDA device is available; False: CPU only.
 
     Returns:
         ``{"seconds": float, "cache_dir": str, "cuda": bool, "kernels":
@@ -71,7 +74,8 @@ def precompile(*, cuda: bool | None = False) -> dict[str, Any]:
     start = time.perf_counter()
     disp, intr = _sample_frame()
     devices = ["cpu"]
-    use_cuda = _jit.cuda_available() if cuda is None else bool(cuda)
+    available = _jit.cuda_available()
+    use_cuda = available if cuda is None else bool(cuda)
     if use_cuda:
         devices.append("cuda")
     for device in devices:

@@ -53,8 +53,12 @@ def _add_precompile(sub: argparse._SubParsersAction) -> None:
         epilog=PRECOMPILE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cache-dir", metavar="DIR", default=None,
                    help="numba cache directory (default: $DFM_EDGE_NUMBA_CACHE or numba's)")
-    p.add_argument("--cuda", action="store_true",
-                   help="also compile the CUDA kernels (needs a GPU or NUMBA_ENABLE_CUDASIM=1)")
+    cuda = p.add_mutually_exclusive_group()
+    cuda.add_argument("--cuda", dest="cuda", action="store_true", default=None,
+                      help="also compile the CUDA kernels, or fail without a GPU (default: "
+                           "compile them when numba sees a GPU)")
+    cuda.add_argument("--no-cuda", dest="cuda", action="store_false",
+                      help="CPU kernels only")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(handler=_precompile)
 

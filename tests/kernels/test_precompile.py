@@ -16,7 +16,7 @@ pytestmark = pytest.mark.slow       # a cold numba compile in a subprocess (~10-
 
 FIRST = """
 import json, kernels
-report = kernels.precompile()
+report = kernels.precompile(cuda=False)
 print(json.dumps({"report": report, "cache_dir": str(kernels.cache_dir())}))
 """
 
@@ -25,7 +25,7 @@ import json, sys
 import numpy as np
 import kernels
 kernels.configure_cache(sys.argv[1])
-report = kernels.precompile()
+report = kernels.precompile(cuda=False)
 from numba.core.registry import CPUDispatcher
 from kernels import modalities, transform
 from edge.data.synthetic import SceneConfig, render_scene
