@@ -153,6 +153,26 @@ def first_calls(height: int, width: int) -> dict[str, dict]:
     return results
 
 
+def bench_render(runs: int) -> list[tuple[str, float, float]]:
+    """Median ms per frame of ``render_sequence`` (left + disparity, and with the right view)."""
+    from edge.data.synthetic import SceneConfig, render_sequence
+
+    rows = []
+    for h, w in ((240, 320), (320, 480)):
+        cfg = SceneConfig(height=h, width=w)
+        for right in (False, True):
+            frames = render_sequence(cfg, 0, None, right=right)
+            next(frames)
+            samples = []
+            for _ in range(runs):
+                t = time.perf_counter()
+                next(frames)
+                samples.append(time.perf_counter() - t)
+            rows.append((f"{h}x{w}{' + right view' if right else ''}",
+                         statistics.median(samples) * 1e3, min(samples) * 1e3))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -191,6 +211,11 @@ def main(argv: list[str] | None = None) -> int:
                 first = f"{r['first'] * 1e3:.1f}" if math.isfinite(r["first"]) else "-"
                 second = f"{r['second'] * 1e3:.2f}" if math.isfinite(r["second"]) else "-"
                 print(f"| {label} | {first} | {second} | {pre} | {r['process'] * 1e3:.0f} |")
+    print("\n### synthetic frames (render_sequence), ms per frame\n")
+    print("| frame | median | min |")
+    print("|---|---:|---:|")
+    for name, med, low in bench_render(max(10, args.runs // 3)):
+        print(f"| {name} | {med:.1f} | {low:.1f} |")
     print(f"\nload average at end {os.getloadavg()[0]:.2f}")
     return 0
 
