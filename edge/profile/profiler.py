@@ -312,10 +312,11 @@ def _resolve_configs(options: ProfileOptions) -> list[ModelConfig]:
 def _check_device(options: ProfileOptions) -> None:
     if options.device != "cuda":
         return
-    missing = []
+    missing, fixes = [], []
     if "torch" in options.backends and not torch.cuda.is_available():
         missing.append(f"torch {torch.__version__} has no usable CUDA device "
                        f"(torch.cuda.is_available() is False)")
+        fixes.append("a CUDA build of torch")
     if "ort" in options.backends:
         from edge.runtime import available_providers
 
@@ -325,10 +326,10 @@ def _check_device(options: ProfileOptions) -> None:
 
             missing.append(f"onnxruntime {onnxruntime.__version__} has no "
                            f"CUDAExecutionProvider (available: {', '.join(have)})")
+            fixes.append("onnxruntime-gpu in place of onnxruntime")
     if missing:
-        raise ConfigError("--device cuda: " + " and ".join(missing)
-                          + "; install a CUDA build of torch / onnxruntime-gpu on a GPU "
-                            "machine, or use --device cpu")
+        raise ConfigError("--device cuda: " + " and ".join(missing) + "; on a GPU machine "
+                          "install " + " and ".join(fixes) + ", or use --device cpu")
 
 
 # --------------------------------------------------------------------------- helpers
