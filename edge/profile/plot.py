@@ -56,6 +56,7 @@ def _iso_levels(etas: Sequence[float]) -> list[float]:
 
 
 def _draw(ax, panel: Panel) -> None:
+    import matplotlib
     ax.scatter(panel.runtimes, panel.mious, color="tab:blue", zorder=3)
     for x, y, lab in zip(panel.runtimes, panel.mious, panel.labels):
         ax.annotate(lab, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=9)
@@ -67,14 +68,17 @@ def _draw(ax, panel: Panel) -> None:
                 if lab != panel.baseline and t != ta]
         span = max(panel.runtimes) - min(panel.runtimes) or max(abs(ta), 1.0) * 0.1
         x0, x1 = min(panel.runtimes) - 0.1 * span, max(panel.runtimes) + 0.1 * span
-        for level in _iso_levels(etas):
+        levels = _iso_levels(etas)
+        cmap = matplotlib.colormaps["coolwarm"]
+        lo, hi = min(levels), max(levels)
+        for level in levels:
+            colour = cmap(0.5 if hi == lo else (level - lo) / (hi - lo))
             ax.plot([x0, x1], [ma + level * (x0 - ta), ma + level * (x1 - ta)], ls="--",
-                    lw=0.8, color="tab:gray", zorder=1)
-            ax.annotate(f"eta={level:g}", (x1, ma + level * (x1 - ta)), fontsize=7,
-                        color="tab:gray", ha="right", va="bottom")
+                    lw=0.9, color=colour, zorder=1, label=f"eta = {level:g} %/ms")
         pad = 0.15 * ((max(panel.mious) - min(panel.mious)) or 1.0)
         ax.set_xlim(x0, x1)
         ax.set_ylim(min(panel.mious) - pad, max(panel.mious) + pad)
+        ax.legend(fontsize=7, loc="best", framealpha=0.8)
     ax.set_title(panel.title, fontsize=10)
     ax.set_xlabel("runtime (ms)")
     ax.set_ylabel(panel.miou_label)
