@@ -1,0 +1,50 @@
+"""dfm-edge calibration: stereo rig, road / roll of a fixed rig, INT8 models.
+
+- :mod:`calibration.stereo`: chessboard pairs -> ``rig.yaml`` (intrinsics,
+  extrinsics, rectification; BRIEF §9) with reprojection errors.
+- :mod:`calibration.road`: frames -> the rig's roll theta and typical road
+  model ``{a0, a1}`` (median over frames, with spread), written into the rig.
+- :mod:`calibration.int8`: ONNX Runtime static INT8 quantisation (QDQ) of an
+  exported model, calibrated on its standard-op twin (:mod:`calibration.twin`),
+  with the TensorRT-EP calibration table and an FP32 / FP16 / INT8 accuracy
+  and latency report.
+
+Names resolve lazily (``import calibration`` imports neither OpenCV's
+calibration code nor onnx nor torch); the INT8 part needs the ``export``
+extra (onnx, and torch for the FP16 twin of the report).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_LAZY: dict[str, str] = {
+    "BoardSpec": "calibration.stereo",
+    "StereoCalibration": "calibration.stereo",
+    "StereoOptions": "calibration.stereo",
+    "calibrate_stereo": "calibration.stereo",
+    "find_pairs": "calibration.stereo",
+    "save_stereo": "calibration.stereo",
+    "RoadCalibration": "calibration.road",
+    "RoadOptions": "calibration.road",
+    "calibrate_road": "calibration.road",
+    "open_source": "calibration.road",
+    "save_road": "calibration.road",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module_name = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'calibration' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module_name), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -1,0 +1,180 @@
+"""edge-calibrate: stereo rig (chessboard), road / roll of a fixed rig."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from edge.cli import run_cli
+from edge.config import parse_set_args
+
+EPILOG = """\
+commands:
+  stereo   chessboard pairs -> rig.yaml (intrinsics, R, T in metres, rectification)
+  road     frames -> the rig's roll (radians) and road model {a0, a1}, written into rig.yaml
+
+examples:
+  edge-calibrate stereo --pairs captures/ --board 9x6 --square 0.025 -o rig.yaml
+  edge-calibrate road --source drive.mp4 --rig rig.yaml -o rig.yaml --frames 200 --stride 5
+  edge-calibrate road --source data/gmrp --frames 100 -o gmrp_rig.yaml
+  edge-calibrate road --demo --frames 50 -o demo_rig.yaml
+
+Run 'edge-calibrate COMMAND --help' for a command's options.
+"""
+
+STEREO_EPILOG = """\
+Pairs: DIR/left/NAME.png + DIR/right/NAME.png (same file names), or DIR/NAME_left.png +
+DIR/NAME_right.png (png, jpg, jpeg, bmp). --board counts INNER corners: a printed board of
+10x7 squares is 9x6. Intrinsics are calibrated per camera first, then R and T with them
+fixed (--joint refines everything together afterwards).
+
+Writes rig.yaml (BRIEF §9, metres and radians; read by edge-run --rig) and
+rig.stereo.json (board, options, RMS errors per camera / stereo / per pair, rectified
+epipolar error). A new stereo calibration drops an earlier roll/road: rerun 'road'.
+
+examples:
+  edge-calibrate stereo --pairs captures/ --board 9x6 --square 0.025 -o rig.yaml
+  edge-calibrate stereo --pairs captures/ --board 8x5 --square 0.03 --joint --k3 --json -o rig.yaml
+"""
+
+ROAD_EPILOG = """\
+Sources: --source DIR (a GMRP / KITTI road / edge-synth dataset), --source VIDEO (a
+side-by-side stereo video; needs --rig), --camera 0 | 0,1 | realsense (needs --rig), or
+--demo (the synthetic sequence at a quasi-static pose). Each frame's disparity is its own,
+from depth, or StereoSGBM on the rectified pair; the DT fits roll and road per frame;
+degraded fits are rejected. roll = median (spread: MAD and IQR); road = median {a0, a1}
+for that roll. Without --rig the frames' own (rectified) intrinsics describe the rig.
+
+--set KEY=VALUE (repeatable): dt.<DTOptions field>, stereo.<StereoConfig field>,
+scene.<SceneConfig field> (--demo), e.g. --set dt.max_disparity=128.
+
+examples:
+  edge-calibrate road --source drive.mp4 --rig rig.yaml -o rig.yaml --frames 200 --stride 5
+  edge-calibrate road --camera 0 --rig rig.yaml -o rig.yaml --frames 100
+  edge-calibrate road --demo --frames 50 --set scene.max_roll=0.03 -o demo_rig.yaml
+"""
+
+
+def _add_stereo(sub: Any) -> None:
+    p = sub.add_parser("stereo", help="calibrate a stereo rig from chessboard pairs",
+                       description="Calibrate a stereo rig from chessboard image pairs.",
+                       epilog=STEREO_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--pairs", required=True, metavar="DIR", help="folder of image pairs")
+    p.add_argument("--board", required=True, metavar="COLSxROWS",
+                   help="inner corners of the chessboard, e.g. 9x6")
+    p.add_argument("--square", required=True, type=float, metavar="METRES",
+                   help="square side in metres, e.g. 0.025")
+    p.add_argument("-o", "--output", required=True, help="rig file to write (rig.yaml)")
+    p.add_argument("--detector", default="classic", choices=["classic", "sb"],
+                   help="corner detector: findChessboardCorners + cornerSubPix (classic, "
+                        "default) or findChessboardCornersSB")
+    p.add_argument("--joint", action="store_true",
+                   help="refine intrinsics and extrinsics jointly after the per-camera solve")
+    p.add_argument("--k3", action="store_true", help="also estimate the k3 distortion term")
+    p.add_argument("--alpha", type=float, default=0.0,
+                   help="stereoRectify scaling: 0 only valid pixels (default), 1 all pixels, "
+                        "-1 OpenCV's default")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _add_road(sub: Any) -> None:
+    p = sub.add_parser("road", help="calibrate the roll and road model of a fixed rig",
+                       description="Estimate a fixed rig's roll angle and typical road model.",
+                       epilog=ROAD_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--source", metavar="DIR|VIDEO", help="dataset folder or stereo video")
+    p.add_argument("--camera", metavar="SPEC", help="camera: 0, 0,1 or realsense")
+    p.add_argument("--demo", action="store_true", help="the synthetic demo sequence")
+    p.add_argument("--rig", help="rig file to update (required for video and cameras)")
+    p.add_argument("-o", "--output", required=True, help="rig file to write (may be --rig)")
+    p.add_argument("--frames", type=int, default=100, help="frames to use (default 100)")
+    p.add_argument("--stride", type=int, default=1, help="use every k-th frame (default 1)")
+    p.add_argument("--min-frames", type=int, default=3,
+                   help="fewest non-degraded frames for a result (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="demo sequence seed (default 0)")
+    p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
+                   help="dt.*, stereo.* or scene.* override (repeatable)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="edge-calibrate", description=__doc__, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_stereo(sub)
+    _add_road(sub)
+    return p
+
+
+def _stereo(args: argparse.Namespace) -> int:
+    from calibration.stereo import BoardSpec, StereoOptions, calibrate_stereo, save_stereo
+
+    board = BoardSpec.parse(args.board, args.square)
+    options = StereoOptions(detector=args.detector, joint=args.joint, k3=args.k3,
+                            alpha=args.alpha)
+    result = calibrate_stereo(args.pairs, board, options, progress=not args.no_progress)
+    rig_path, report_path = save_stereo(result, args.output)
+    report = result.to_dict()
+    if args.json:
+        print(json.dumps({**report, "rig": str(rig_path), "report": str(report_path)},
+                         indent=2))
+        return 0
+    rig = result.rig
+    print(f"wrote {rig_path} and {report_path}")
+    print(f"  pairs: {len(result.pairs)} used, {len(result.rejected)} without the board in "
+          f"both images; views left {result.views_left}, right {result.views_right}")
+    print(f"  RMS reprojection error: left {result.rms_left:.3f} px, right "
+          f"{result.rms_right:.3f} px, stereo {result.rms_stereo:.3f} px; rectified "
+          f"epipolar error {result.epipolar_rms:.3f} px")
+    print(f"  baseline {result.baseline * 1000:.2f} mm, fx left {rig.left.K[0, 0]:.1f} px, "
+          f"right {rig.right.K[0, 0]:.1f} px, rectified {rig.rectification.P1[0, 0]:.1f} px, "
+          f"rotation between the eyes {report['rotation_deg']:.3f} deg")
+    return 0
+
+
+def _road(args: argparse.Namespace) -> int:
+    from calibration.road import (
+        RoadOptions,
+        calibrate_road,
+        open_source,
+        save_road,
+        split_overrides,
+    )
+    from edge.rig import load_rig
+
+    sets = split_overrides(parse_set_args(args.overrides))
+    options = RoadOptions(frames=args.frames, stride=args.stride, min_frames=args.min_frames,
+                          dt=sets["dt"], stereo=sets["stereo"])
+    rig = load_rig(args.rig) if args.rig else None
+    source = open_source(source=args.source, demo=args.demo, camera=args.camera, rig=rig,
+                         frames=None, scene=sets["scene"], seed=args.seed)
+    result = calibrate_road(source, options, rig=rig, progress=not args.no_progress)
+    rig = rig or result.frame_rig
+    rig_path, report_path = save_road(result, rig, args.output)
+    if args.json:
+        print(json.dumps({**result.to_dict(), "rig": str(rig_path),
+                          "report": str(report_path)}, indent=2))
+        return 0
+    print(f"wrote {rig_path} and {report_path}")
+    reasons = ", ".join(f"{k}: {v}" for k, v in result.reasons().items())
+    print(f"  frames: {result.used} used, {result.rejected} rejected"
+          + (f" ({reasons})" if reasons else ""))
+    print(f"  roll {math.degrees(result.roll):+.3f} deg (MAD {math.degrees(result.roll_mad):.3f}"
+          f" deg, IQR {math.degrees(result.roll_iqr):.3f} deg) = {result.roll:+.6f} rad")
+    print(f"  road a0 {result.road.a0:.3f} px (MAD {result.a0_mad:.3f}), a1 "
+          f"{result.road.a1:.5f} px/px (MAD {result.a1_mad:.5f})")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    commands = {"stereo": _stereo, "road": _road}
+    return run_cli(f"edge-calibrate {args.command}", lambda: commands[args.command](args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
