@@ -87,8 +87,8 @@ def test_rebuilt_maps_rectify_a_projected_point_onto_equal_rows():
     points = np.array([[0.3, 0.2, 2.0], [-0.5, 0.4, 3.0], [0.1, -0.3, 1.5], [0.6, 0.5, 4.0]])
     for X in points:
         rect = []
-        for (map1, map2), Rr, P, K, D, Xc in (
-                (maps.left, R1, P1, K1, D1, X), (maps.right, R2, P2, K2, D2, R @ X + T)):
+        for (map1, map2), P, K, D, Xc in (
+                (maps.left, P1, K1, D1, X), (maps.right, P2, K2, D2, R @ X + T)):
             # rectified pixel: P projects points given in the rectified left camera frame
             x = P @ np.append(R1 @ X, 1.0)
             u, v = x[0] / x[2], x[1] / x[2]

@@ -1,0 +1,90 @@
+"""The Python API for robot code: edge.Pipeline(model, rig).process(left, right_or_depth)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import edge
+from edge.data.synthetic import SceneConfig, render_scene
+from edge.errors import InputError
+from edge.pipeline import Pipeline
+from tests.pipeline.toy_model import write_toy_model
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return render_scene(SceneConfig(height=96, width=128), seed=5)
+
+
+def test_edge_exports_pipeline_lazily():
+    code = ("import sys, edge; assert 'edge.pipeline' not in sys.modules; "
+            "assert 'cv2' not in sys.modules; p = edge.Pipeline; "
+            "assert p.__module__ == 'edge.pipeline.core'; print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert edge.Pipeline is Pipeline
+    assert "Pipeline" in dir(edge) and "Pipeline" in edge.__all__
+
+
+def test_model_mode_on_a_stereo_pair(tiny_exports, scene):
+    pipe = edge.Pipeline(tiny_exports["custom"].path)
+    r = pipe.process(scene.rgb, scene.right, timestamp=1.5, name="s5")
+    h, w = scene.rgb.shape[:2]
+    assert r.mode == "model" and r.name == "s5" and r.timestamp == 1.5
+    assert r.classes.shape == (h, w) and r.classes.dtype == np.uint8
+    assert r.probabilities.shape == (3, h, w) and r.probabilities.dtype == np.float32
+    np.testing.assert_allclose(r.probabilities.sum(axis=0), 1.0, atol=1e-4)
+    np.testing.assert_array_equal(r.classes, r.probabilities.argmax(axis=0))
+    assert r.tdisp.shape == (h, w) and r.disparity.shape == (h, w)
+    assert set(r.timings_ms) == {"disparity", "geometry", "inference", "post"}
+    assert r.timings_ms["inference"] > 0
+    assert abs(r.roll - scene.truth.roll) < 0.02
+    assert 0.0 <= r.drivable_fraction <= 1.0
+
+
+def test_rgbd_input_as_metres_or_counts_and_given_disparity(scene):
+    pipe = Pipeline(precompile=False, intrinsics=scene.intrinsics)
+    metres = pipe.process(scene.rgb, scene.depth)
+    near = (scene.depth > 0) & (scene.depth < 60.0)        # fits 16-bit millimetres
+    counts = pipe.process(scene.rgb, np.where(near, np.round(scene.depth * 1000), 0)
+                          .astype(np.uint16))
+    given = pipe.process(scene.rgb, disparity=scene.disparity)
+    np.testing.assert_allclose(metres.disparity, scene.disparity, rtol=1e-5, atol=1e-5)
+    assert np.abs(counts.disparity - scene.disparity)[near].max() < 0.05
+    np.testing.assert_array_equal(given.classes, metres.classes)
+    assert metres.mode == "geometry"
+    np.testing.assert_array_equal(metres.probabilities.argmax(axis=0), metres.classes)
+
+
+def test_bad_inputs_are_input_errors(tmp_path, scene):
+    pipe = Pipeline(precompile=False)
+    with pytest.raises(InputError, match=r"left image must be \(H, W, 3\) uint8"):
+        pipe.process(scene.rgb.astype(np.float32), scene.right)
+    with pytest.raises(InputError, match="no right image, depth or disparity"):
+        pipe.process(scene.rgb)
+    with pytest.raises(InputError, match="right_or_depth must be"):
+        pipe.process(scene.rgb, np.zeros(scene.rgb.shape[:2], np.int32))
+    bare = write_toy_model(tmp_path / "bare.onnx", metadata=False)
+    with pytest.raises(InputError, match="no dfm-edge metadata"):
+        Pipeline(bare, precompile=False)
+    liar = write_toy_model(tmp_path / "liar.onnx", modality="normal", channels=3,
+                           graph_channels=1)
+    with pytest.raises(InputError, match="'second' input 1"):
+        Pipeline(liar, precompile=False)
+    with pytest.raises(InputError, match="torch checkpoint"):
+        Pipeline(tmp_path / "best.pt", precompile=False)
+
+
+def test_three_channel_model_needs_calibrated_intrinsics(tmp_path, scene):
+    path = write_toy_model(tmp_path / "normal.onnx", modality="normal", channels=3)
+    pipe = Pipeline(path, precompile=False)
+    with pytest.raises(InputError, match="'normal' modality .3 channel.*pass --rig"):
+        pipe.check_source("camera 0", geometry="stereo", calibrated=False)
+    pipe.check_source("the synthetic demo", geometry="stereo", calibrated=True)
+    r = Pipeline(path, precompile=False, intrinsics=scene.intrinsics).process(
+        scene.rgb, scene.right)
+    assert r.mode == "model" and r.classes.shape == scene.rgb.shape[:2]

@@ -1,0 +1,103 @@
+"""Frame sources: side-by-side video through a real cv2.VideoCapture, datasets, the demo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from edge.data.synthetic import SceneConfig, write_dataset
+from edge.errors import InputError
+from edge.pipeline import (
+    CameraSource,
+    CorruptFrame,
+    DatasetSource,
+    DemoSource,
+    VideoSource,
+    parse_camera,
+)
+from tests.pipeline.media import write_sbs_video
+
+
+@pytest.fixture(scope="module")
+def sbs(tmp_path_factory):
+    path = tmp_path_factory.mktemp("video") / "sbs.mp4"
+    return path, write_sbs_video(path, 5)
+
+
+def test_video_source_splits_side_by_side_frames(sbs):
+    path, written = sbs
+    with VideoSource(path) as src:
+        frames = list(src)
+    assert len(frames) == 5 and src.length == 5 and src.fps == pytest.approx(10.0)
+    for f, sbs_rgb in zip(frames, written):
+        assert f.rgb.shape == (96, 128, 3) and f.right.shape == (96, 128, 3)
+        # mp4v is lossy: compare the halves on average
+        assert np.abs(f.rgb.astype(int) - sbs_rgb[:, :128]).mean() < 8
+        assert np.abs(f.right.astype(int) - sbs_rgb[:, 128:]).mean() < 8
+    assert [f.timestamp for f in frames] == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4])
+    assert frames[0].name == "sbs_000000" and frames[0].intrinsics.fx == pytest.approx(96.0)
+
+
+def test_video_source_limit_and_reopen_continue_where_they_were(sbs):
+    path, _ = sbs
+    src = VideoSource(path, frames=4).open()
+    first = src.read()
+    src.reopen()
+    rest = list(src)
+    assert first.name == "sbs_000000"
+    assert [f.name for f in rest] == ["sbs_000001", "sbs_000002", "sbs_000003"]
+    src.close()
+
+
+def test_malformed_frames_are_corrupt(sbs):
+    """Frames the capture hands over broken (empty, odd width, resized, wrong dtype)."""
+    path, _ = sbs
+    bad = iter([None, np.zeros((0, 0, 3), np.uint8), np.zeros((96, 257, 3), np.uint8),
+                np.zeros((96, 256, 3), np.float32), np.zeros((96, 256), np.uint8),
+                np.zeros((96, 256, 3), np.uint8), np.zeros((80, 256, 3), np.uint8)])
+
+    class Broken(VideoSource):
+        def _grab(self):
+            super()._grab()
+            return True, next(bad)
+
+    src = Broken(path).open()
+    for match in ("empty", "empty", "even width", "float32", r"shape \(96, 256\)"):
+        with pytest.raises(CorruptFrame, match=match):
+            src.read()
+    assert src.read().rgb.shape == (96, 128, 3)
+    with pytest.raises(CorruptFrame, match="size changed from 128x96 to 128x80"):
+        src.read()
+    src.close()
+
+
+def test_bad_video_and_camera_arguments(tmp_path):
+    with pytest.raises(InputError, match="does not exist"):
+        VideoSource(tmp_path / "none.mp4").open()
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(b"not a video")
+    with pytest.raises(InputError, match="cannot be decoded"):
+        VideoSource(junk).open()
+    with pytest.raises(InputError, match="camera 57 cannot be opened"):
+        CameraSource([57]).open()
+    assert parse_camera("0") == [0] and parse_camera(" 0, 1") == [0, 1]
+    assert parse_camera("RealSense") == "realsense"
+    with pytest.raises(InputError, match="device index"):
+        parse_camera("front")
+
+
+def test_dataset_and_demo_sources(tmp_path):
+    write_dataset(tmp_path / "synth", SceneConfig(height=64, width=96), count=3)
+    with DatasetSource(tmp_path / "synth", frames=2) as src:
+        frames = list(src)
+    assert src.layout == "synthetic" and src.geometry == "disparity" and len(frames) == 2
+    assert frames[0].label is not None and frames[0].right is not None
+    with pytest.raises(InputError, match="does not exist"):
+        DatasetSource(tmp_path / "nowhere").open()
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="matches no dataset layout"):
+        DatasetSource(tmp_path / "empty").open()
+    with DemoSource(height=48, width=64, frames=2) as demo:
+        frames = list(demo)
+    assert len(frames) == 2 and frames[0].disparity is None and frames[0].right is not None
+    assert frames[1].timestamp == pytest.approx(0.1) and frames[0].label is not None
