@@ -1,11 +1,34 @@
 """dfm-edge: drivable-area and road-anomaly detection (DFM-RTFNet) on robot boards.
 
 Subpackages: ``edge.models`` (torch), ``edge.runtime`` (ONNX Runtime, no
-torch), ``edge.data`` (readers and synthetic scenes, no torch), ``edge.cli``
-(thin console scripts). Importing ``edge`` imports none of them.
+torch), ``edge.data`` (readers and synthetic scenes, no torch), ``edge.pipeline``
+(the camera-to-mask pipeline, no torch), ``edge.cli`` (thin console scripts).
+Importing ``edge`` imports none of them; ``edge.Pipeline`` is resolved from
+``edge.pipeline`` on first access.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 __version__ = "0.1.0"
-__all__ = ["__version__"]
+__all__ = ["Pipeline", "__version__"]
+
+# public name -> module defining it, imported on first attribute access (keeps `import edge`
+# light: edge.Pipeline pulls in OpenCV, numba and onnxruntime only when used)
+_LAZY = {"Pipeline": "edge.pipeline.core"}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'edge' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

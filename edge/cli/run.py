@@ -1,0 +1,170 @@
+"""edge-run: camera, stereo video, dataset or demo -> drivable area and road anomalies.
+
+Writes an overlay video, per-frame class-id masks and JSON-lines stats, streams
+MJPEG for headless boards, and survives a flaky camera. Without --model it runs
+the geometry-only mode (no trained weights). Needs onnxruntime, numpy, numba and
+OpenCV; never imports torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+from edge.cli import run_cli
+
+EPILOG = """\
+sources (exactly one):
+  --demo               a synthetic stereo sequence (no hardware)
+  --camera N           a side-by-side stereo camera (split into left | right halves)
+  --camera 0,1         two cameras: left, right
+  --camera realsense   an Intel RealSense RGB-D camera (pip install 'dfm-edge[realsense]'; untested)
+  --video FILE         a side-by-side stereo video
+  --images DIR         a GMRP (rgb/ + depth_u16/), KITTI road or edge-synth folder
+
+outputs under --out: overlay.mp4, masks/<frame>.png (--save-masks: 0 background, 1 drivable,
+2 anomaly), stats.jsonl (one line per frame), run.yaml (resolved config), summary.json.
+Exit codes: 0 done (also after SIGTERM), 130 after SIGINT, 1 camera lost for good,
+2 bad arguments or inputs.
+
+examples:
+  edge-run --demo --frames 100 --out runs/demo                      # geometry-only mode
+  edge-run --demo --frames 100 --model e.onnx --out runs/demo-e --save-masks
+  edge-run --camera 0 --rig rig.yaml --model e.onnx --out runs/cam --serve 8080
+  edge-run --camera 0,1 --rig rig.yaml --out runs/pair --drop oldest
+  edge-run --video walk.mp4 --rig rig.yaml --model e.onnx --out runs/walk
+  edge-run --images /data/gmrp --model e.onnx --out runs/gmrp --save-masks
+  edge-run --images kitti_road --set stereo.num_disparities=128 --out runs/kitti
+  edge-run --demo --set geometry.anomaly_threshold=1.5 --set dt.delta=30 --out runs/t
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="edge-run", description=__doc__, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--camera", metavar="N", help="camera index, 'L,R' indices or 'realsense'")
+    src.add_argument("--video", metavar="FILE", help="side-by-side stereo video file")
+    src.add_argument("--images", metavar="DIR", help="dataset folder (layout auto-detected)")
+    src.add_argument("--demo", action="store_true", help="synthetic stereo sequence")
+    p.add_argument("--model", metavar="ONNX", help="model from edge-export (default: "
+                                                   "geometry-only mode)")
+    p.add_argument("--rig", metavar="YAML", help="rig file (BRIEF §9), e.g. from edge-calibrate")
+    p.add_argument("--out", metavar="DIR", help="output folder")
+    p.add_argument("--frames", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--save-masks", action="store_true", help="write masks/<frame>.png")
+    p.add_argument("--no-video", action="store_true", help="do not write overlay.mp4")
+    p.add_argument("--no-stats", action="store_true", help="do not write stats.jsonl")
+    p.add_argument("--show", action="store_true", help="show a window (when a display exists)")
+    p.add_argument("--serve", type=int, metavar="PORT",
+                   help="MJPEG stream of the overlay on http://127.0.0.1:PORT/ (0: a free port)")
+    p.add_argument("--drop", default="auto", choices=("auto", "oldest", "none"),
+                   help="when a stage falls behind: drop the oldest frame or wait (default "
+                        "auto: oldest for live cameras, none otherwise)")
+    p.add_argument("--queue", type=int, default=2, metavar="N",
+                   help="frames queued between stages (default 2)")
+    p.add_argument("--size", metavar="WxH",
+                   help="camera capture size per device, or the demo image size (default "
+                        "320x240)")
+    p.add_argument("--fps", type=float, help="requested camera frame rate")
+    p.add_argument("--layout", default="auto", choices=("auto", "gmrp", "synthetic", "kitti"),
+                   help="dataset layout for --images (default auto)")
+    p.add_argument("--seed", type=int, default=0, help="demo sequence seed")
+    p.add_argument("--stereo", choices=("sgbm", "bm"), help="stereo matcher (default sgbm)")
+    p.add_argument("--disparity", choices=("auto", "stereo", "depth"),
+                   help="disparity from: auto (given > depth > stereo), stereo, depth")
+    p.add_argument("--roll", type=float, metavar="RAD",
+                   help="fixed rig roll in radians (overrides the rig file's)")
+    p.add_argument("--anomaly-threshold", type=float, metavar="PX",
+                   help="geometry mode: T-Disp departure that marks an anomaly, pixels "
+                        "(default 1.0)")
+    p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
+                   help="override (repeatable): stereo.<field>, geometry.<field>, dt.<field>, "
+                        "disparity, roll, threads")
+    p.add_argument("--providers", help="ONNX Runtime providers, comma-separated (cpu,cuda,...)")
+    p.add_argument("--threads", type=int, help="ONNX Runtime intra-op threads")
+    p.add_argument("--reconnect-timeout", type=float, default=30.0, metavar="S",
+                   help="give up after S seconds without a frame (default 30)")
+    p.add_argument("--numba-cache", metavar="DIR", help="numba kernel cache directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar / FPS lines")
+    p.add_argument("--quiet", action="store_true", help="warnings and errors only")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    return p
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is now (a handler kept across in-process calls)."""
+
+    @property  # type: ignore[override]
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        return None
+
+
+def _logging(quiet: bool) -> None:
+    logger = logging.getLogger("edge.pipeline")
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("edge-run: %(message)s"))
+        logger.addHandler(handler)
+    logger.setLevel(logging.WARNING if quiet else logging.INFO)
+    logger.propagate = False
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+
+    def body() -> int:
+        from pathlib import Path
+
+        from edge.config import parse_set_args
+        from edge.pipeline.app import SourceSpec, execute, parse_size, pipeline_config
+        from edge.pipeline.runner import RunOptions
+
+        _logging(args.quiet)
+        overrides = parse_set_args(args.overrides)
+        for flag, key in ((args.stereo, "stereo.method"), (args.disparity, "disparity"),
+                          (args.roll, "roll"), (args.threads, "threads"),
+                          (args.anomaly_threshold, "geometry.anomaly_threshold")):
+            if flag is not None:
+                overrides[key] = flag
+        config = pipeline_config(overrides)
+        if args.providers:
+            import dataclasses
+
+            config = dataclasses.replace(
+                config, providers=tuple(x.strip() for x in args.providers.split(",")))
+        kind = next(k for k in ("camera", "video", "images", "demo") if getattr(args, k))
+        spec = SourceSpec(kind=kind, value=None if kind == "demo" else getattr(args, kind),
+                          size=parse_size(args.size), fps=args.fps, layout=args.layout,
+                          seed=args.seed)
+        options = RunOptions(
+            out_dir=Path(args.out) if args.out else None, video=not args.no_video,
+            save_masks=args.save_masks, stats=not args.no_stats, show=args.show,
+            serve=args.serve, frames=args.frames, drop=args.drop, queue_size=args.queue,
+            progress=not args.no_progress and not args.json,
+            reconnect_timeout=args.reconnect_timeout)
+        if options.out_dir is None and args.serve is None and not args.show:
+            logging.getLogger("edge.pipeline").warning(
+                "no --out, --serve or --show: results are computed and summarised only")
+        summary = execute(spec, model=args.model, rig=args.rig, config=config,
+                          options=options, numba_cache=args.numba_cache, handle_signals=True)
+        if args.json:
+            print(json.dumps(summary.to_dict(), indent=2))
+        else:
+            for line in summary.lines():
+                print(line)
+            if options.out_dir is not None:
+                print(f"outputs in {options.out_dir}")
+        return 130 if summary.stopped_by == "SIGINT" else 0
+
+    return run_cli("edge-run", body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
