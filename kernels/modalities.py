@@ -104,12 +104,12 @@ class ModalityResult:
 # ----------------------------------------------------------------------------- kernels
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _reciprocal_scaled(values: np.ndarray, scale: float) -> np.ndarray:
     """``scale / x`` where x is finite and > 0, else 0 (float32)."""
     h, w = values.shape
     out = np.zeros((h, w), np.float32)
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             x = np.float64(values[v, u])
             if x > 0.0 and x < np.inf:
@@ -117,12 +117,12 @@ def _reciprocal_scaled(values: np.ndarray, scale: float) -> np.ndarray:
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _sanitize(values: np.ndarray) -> np.ndarray:
     """Copy with invalid values (0, NaN, inf, negative) set to 0 (float32)."""
     h, w = values.shape
     out = np.zeros((h, w), np.float32)
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             x = values[v, u]
             if x > 0.0 and x < np.inf:
@@ -151,8 +151,27 @@ def _grad(c: float, prev: float, nxt: float) -> float:
 
 @njit(cache=True, parallel=True)
 def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
-    """(3, H, W) float32 SNE normals (see the module docstring)."""
+    """(3, H, W) float32 SNE normals (see the module docstring).
+
+    Parallel over rows (the one geometry kernel where a second thread pays:
+    ~8 neighbour candidates per pixel). The 3-D points, up to the common
+    factor ``fx B``, are computed once: ``Z = 1 / d``, ``X = (u - cx) / fx Z``,
+    ``Y = (v - cy) / fy Z`` (NaN where invalid).
+    """
     h, w = disp.shape
+    xr = np.empty(w)
+    for u in range(w):
+        xr[u] = (u - cx) / fx
+    pts = np.full((3, h, w), np.nan)
+    for v in prange(h):
+        yr = (v - cy) / fy
+        for u in range(w):
+            d = np.float64(disp[v, u])
+            if _valid(d):
+                z = 1.0 / d
+                pts[0, v, u] = xr[u] * z
+                pts[1, v, u] = yr * z
+                pts[2, v, u] = z
     out = np.zeros((3, h, w), np.float32)
     for v in prange(h):
         yr = (v - cy) / fy
@@ -170,13 +189,15 @@ def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np
                 continue
             nx = fx * gx
             ny = fy * gy
-            xr = (u - cx) / fx
-            z = 1.0 / d
-            x = xr * z
-            y = yr * z
-            ax = 0.0
-            ay = 0.0
+            x = pts[0, v, u]
+            y = pts[1, v, u]
+            z = pts[2, v, u]
+            # candidate j is (nx, ny, nz_j) / |.| with nz_j = -q_j / dz_j; scaled by dz_j it
+            # is sign(dz_j) (nx |dz_j|, ny |dz_j|, -q_j sign(dz_j)) / sqrt(nxy2 dz_j^2 + q_j^2):
+            # one square root and one division per neighbour
+            sxy = 0.0                         # sum of |dz_j| / norm_j: x and y of the sum
             az = 0.0
+            nxy2 = nx * nx + ny * ny
             for dy in range(-1, 2):
                 vv = v + dy
                 if vv < 0 or vv >= h:
@@ -185,21 +206,17 @@ def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np
                     uu = u + dx
                     if (dx == 0 and dy == 0) or uu < 0 or uu >= w:
                         continue
-                    dn = np.float64(disp[vv, uu])
-                    if not _valid(dn):
+                    ddz = pts[2, vv, uu] - z
+                    if not (ddz != 0.0):      # also skips NaN (invalid neighbour)
                         continue
-                    zn = 1.0 / dn
-                    ddz = zn - z
-                    if ddz == 0.0:
-                        continue
-                    ddx = (uu - cx) / fx * zn - x
-                    ddy = (vv - cy) / fy * zn - y
-                    nz = -(nx * ddx + ny * ddy) / ddz
-                    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+                    q = nx * (pts[0, vv, uu] - x) + ny * (pts[1, vv, uu] - y)
+                    norm = math.sqrt(nxy2 * ddz * ddz + q * q)
                     if norm > 0.0 and norm < np.inf:
-                        ax += nx / norm
-                        ay += ny / norm
-                        az += nz / norm
+                        inv = 1.0 / norm
+                        sxy += abs(ddz) * inv
+                        az -= (q if ddz > 0.0 else -q) * inv
+            ax = nx * sxy
+            ay = ny * sxy
             norm = math.sqrt(ax * ax + ay * ay + az * az)
             if norm > 0.0:
                 ax /= norm
@@ -209,7 +226,7 @@ def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np
                 az = -1.0
             else:
                 continue
-            if ax * xr + ay * yr + az > 0.0:
+            if ax * xr[u] + ay * yr + az > 0.0:
                 ax, ay, az = -ax, -ay, -az
             out[0, v, u] = ax
             out[1, v, u] = ay
@@ -217,12 +234,12 @@ def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _elevation(disp: np.ndarray, p0: float, pu: float, pv: float, cam_h: float) -> np.ndarray:
     """(H, W) float32 ``cam_h (d - f) / d`` on valid pixels, 0 elsewhere."""
     h, w = disp.shape
     out = np.zeros((h, w), np.float32)
-    for v in prange(h):
+    for v in range(h):
         base = p0 + pv * v
         for u in range(w):
             d = np.float64(disp[v, u])
@@ -231,13 +248,13 @@ def _elevation(disp: np.ndarray, p0: float, pu: float, pv: float, cam_h: float) 
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _angle_to_up(disp: np.ndarray, normals: np.ndarray, ux: float, uy: float,
                  uz: float) -> np.ndarray:
     """(H, W) float32 ``acos(n . up)`` where the pixel is valid and has a normal, else 0."""
     h, w = disp.shape
     out = np.zeros((h, w), np.float32)
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             nx = np.float64(normals[0, v, u])
             ny = np.float64(normals[1, v, u])

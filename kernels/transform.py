@@ -71,7 +71,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # importing kernels.jit applies DFM_EDGE_NUMBA_CACHE to numba's config; it only has to
 # run before the @njit decorators below (numba binds each kernel's cache there)
@@ -252,14 +252,20 @@ class DTResult:
 
 
 # ----------------------------------------------------------------------------- CPU kernels
+#
+# Serial on purpose: every pass is short and memory-bound (0.04-0.5 ms at 320x480 to
+# 375x1242); a second thread saves little of that, while each fork-join costs tens of
+# microseconds and, on a board where another process or inference threads hold a core,
+# a parallel region can stall for a whole scheduler slice (measured: 20-40 ms per pass
+# on this 2-core machine under load, against 0.2 ms serial).
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float) -> np.ndarray:
     """(H, n_bins) int32 v-disparity histogram of valid disparities below max_d."""
     h, w = disp.shape
     hist = np.zeros((h, n_bins), np.int32)
-    for v in prange(h):
+    for v in range(h):
         for u in range(w):
             d = np.float64(disp[v, u])
             if d > 0.0 and d < max_d:
@@ -270,7 +276,7 @@ def _vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float) -> 
     return hist
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _hough_scores(cell_v: np.ndarray, cell_b: np.ndarray, cell_w: np.ndarray,
                   ks: np.ndarray, slopes: np.ndarray, inv_bin: float, rows: int,
                   n_bins: int, win: int) -> tuple[np.ndarray, np.ndarray]:
@@ -278,7 +284,7 @@ def _hough_scores(cell_v: np.ndarray, cell_b: np.ndarray, cell_w: np.ndarray,
     n = ks.shape[0]
     best_e = np.zeros(n, np.int64)
     best_s = np.full(n, -1.0)
-    for i in prange(n):
+    for i in range(n):
         k = ks[i]
         s_bin = slopes[k] * inv_bin
         acc = np.zeros(n_bins + 1, np.int64)
@@ -325,7 +331,7 @@ def _hough_cells(hist: np.ndarray, min_cell: int) -> tuple[np.ndarray, np.ndarra
     return cv, cb, cw
 
 
-@njit(cache=True, parallel=True, fastmath={"reassoc"})
+@njit(cache=True, fastmath={"reassoc"})
 def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
                max_d: float, stride: int) -> np.ndarray:
     """The ten road sums over valid pixels with ``|d - f| <= tol``.
@@ -340,7 +346,7 @@ def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
     v0 = (h - 1) / 2.0
     n_rows = (h + stride - 1) // stride
     rows = np.zeros((n_rows, 6))
-    for i in prange(n_rows):
+    for i in range(n_rows):
         v = i * stride
         vc = v - v0
         base = q0 + pv * vc
@@ -384,7 +390,7 @@ def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _apply(disp: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps: float,
            tol: float, max_d: float) -> tuple[np.ndarray, np.ndarray]:
     """T-Disp (float32, 0 on invalid) and road mask (|d - f| <= tol) of the model."""
@@ -393,7 +399,7 @@ def _apply(disp: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps:
     v0 = (h - 1) / 2.0
     out = np.zeros((h, w), np.float32)
     mask = np.zeros((h, w), np.bool_)
-    for v in prange(h):
+    for v in range(h):
         base = q0 + pv * (v - v0)
         for u in range(w):
             d = np.float64(disp[v, u])
