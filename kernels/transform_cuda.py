@@ -154,9 +154,9 @@ def _k_normals(disp, fx, fy, cx, cy, out):  # noqa: ANN001
     z = 1.0 / d
     x = xr * z
     y = yr * z
-    ax = 0.0
-    ay = 0.0
+    sxy = 0.0           # as the CPU kernel: candidates scaled by dz, one sqrt + one division
     az = 0.0
+    nxy2 = nx * nx + ny * ny
     for dy in range(-1, 2):
         vv = v + dy
         if vv < 0 or vv >= h:
@@ -172,14 +172,17 @@ def _k_normals(disp, fx, fy, cx, cy, out):  # noqa: ANN001
             ddz = zn - z
             if ddz == 0.0:
                 continue
-            ddx = (uu - cx) / fx * zn - x
-            ddy = (vv - cy) / fy * zn - y
-            nz = -(nx * ddx + ny * ddy) / ddz
-            norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+            q = nx * ((uu - cx) / fx * zn - x) + ny * ((vv - cy) / fy * zn - y)
+            norm = math.sqrt(nxy2 * ddz * ddz + q * q)
             if norm > 0.0 and norm < math.inf:
-                ax += nx / norm
-                ay += ny / norm
-                az += nz / norm
+                inv = 1.0 / norm
+                sxy += abs(ddz) * inv
+                if ddz > 0.0:
+                    az -= q * inv
+                else:
+                    az += q * inv
+    ax = nx * sxy
+    ay = ny * sxy
     norm = math.sqrt(ax * ax + ay * ay + az * az)
     if norm > 0.0:
         ax /= norm
