@@ -292,25 +292,26 @@ class Pipeline:
         """The second modality computed per frame (``tdisp`` in geometry mode)."""
         return self.metadata.second_modality if self.metadata else "tdisp"
 
-    def check_source(self, description: str, *, geometry: str, calibrated: bool) -> None:
+    def check_source(self, description: str, *, provides: frozenset[str] | set[str],
+                     calibrated: bool) -> None:
         """Raise InputError when a source cannot feed this pipeline.
 
         Args:
             description: the source in words (``"camera 0"``), for messages.
-            geometry: what the source provides: ``"stereo"``, ``"depth"``,
-                ``"disparity"`` or ``"none"``.
+            provides: what its frames carry: a subset of ``{"stereo",
+                "depth", "disparity"}``.
             calibrated: whether its intrinsics are real (a rig or a dataset's).
         """
-        if geometry == "none":
+        if not provides:
             raise InputError(f"{description} provides neither a stereo pair nor depth; use a "
                              f"side-by-side stereo source, an RGB-D camera or a dataset with "
                              f"depth")
-        if self.config.disparity == "stereo" and geometry != "stereo":
+        if self.config.disparity == "stereo" and "stereo" not in provides:
             raise InputError(f"--disparity stereo needs a stereo pair, but {description} "
-                             f"provides {geometry}; use --disparity auto")
-        if self.config.disparity == "depth" and geometry not in ("depth", "disparity"):
+                             f"has no right images; use --disparity auto")
+        if self.config.disparity == "depth" and not provides & {"depth", "disparity"}:
             raise InputError(f"--disparity depth needs depth, but {description} provides a "
-                             f"stereo pair; use --disparity auto")
+                             f"stereo pair only; use --disparity auto")
         if self.modality in METRIC_MODALITIES and not (calibrated or self.rig is not None):
             channels = kernels.MODALITY_CHANNELS[self.modality]
             raise InputError(f"the model needs the {self.modality!r} modality ({channels} "

@@ -504,7 +504,7 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
     if not source.opened:
         source.open()
     try:
-        pipeline.check_source(source.description, geometry=source.geometry,
+        pipeline.check_source(source.description, provides=source.provides,
                               calibrated=source.calibrated)
     except BaseException:
         source.close()

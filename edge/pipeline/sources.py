@@ -92,7 +92,8 @@ class Source:
         description: the source in words, for messages (``"camera 0"``).
         live: a real-time source (frames are dropped rather than queued
             when the pipeline falls behind, by default).
-        geometry: what it provides: ``"stereo"``, ``"depth"``, ``"disparity"``.
+        provides: what its frames carry, a subset of ``{"stereo", "depth",
+            "disparity"}`` (empty: no geometry at all).
         calibrated: its intrinsics are real (a rig file or a dataset's).
         fps: nominal frame rate (Hz) for the output video, or None.
         length: number of frames of a finite source, or None.
@@ -101,7 +102,7 @@ class Source:
 
     description = "source"
     live = False
-    geometry = "stereo"
+    provides: frozenset[str] = frozenset({"stereo"})
     calibrated = False
 
     def __init__(self) -> None:
@@ -144,7 +145,8 @@ class Source:
     def describe(self) -> dict[str, Any]:
         """The source's settings, for ``run.yaml``."""
         return {"description": self.description, "live": self.live,
-                "geometry": self.geometry, "calibrated": self.calibrated, "fps": self.fps,
+                "provides": sorted(self.provides), "calibrated": self.calibrated,
+                "fps": self.fps,
                 "length": self.length}
 
     def __enter__(self) -> Source:
@@ -182,7 +184,6 @@ class DemoSource(Source):
     """
 
     description = "the synthetic demo"
-    geometry = "stereo"
     calibrated = True
 
     def __init__(self, *, height: int = 240, width: int = 320, seed: int = 0,
@@ -255,14 +256,9 @@ class DatasetSource(Source):
         n = len(self._ds)
         self.length = min(n, self.limit) if self.limit is not None else n
         first = self._ds[0]
-        if first.disparity is not None:
-            self.geometry = "disparity"
-        elif first.depth is not None:
-            self.geometry = "depth"
-        elif first.right is not None:
-            self.geometry = "stereo"
-        else:
-            self.geometry = "none"
+        self.provides = frozenset(name for name, value in (
+            ("disparity", first.disparity), ("depth", first.depth), ("stereo", first.right))
+            if value is not None)
         self.description = f"{self.layout} dataset {self.path}"
 
     def reopen(self) -> None:
@@ -541,7 +537,7 @@ class RealSenseSource(Source):
     """
 
     live = True
-    geometry = "depth"
+    provides = frozenset({"depth"})
     calibrated = True
     description = "RealSense camera"
 

@@ -12,6 +12,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -163,3 +164,64 @@ def test_show_without_a_display_continues(tmp_path, capsys, monkeypatch):
     assert rc == 0
     assert "--show: no display" in out.err
     assert json.loads(out.out)["frames_processed"] == 2
+
+
+def _kitti_folder(root: Path) -> Path:
+    """A one-frame KITTI road layout from a rendered scene (image_2/3, disp, calib, gt).
+
+    ``disp/`` (16-bit, value / 256) keeps the reader from matching the pair
+    itself: its fixed 128 px search range exceeds this frame's width.
+    """
+    import cv2
+
+    from edge.data.synthetic import SceneConfig, render_scene
+
+    f = render_scene(SceneConfig(height=64, width=96), seed=2)
+    split = root / "training"
+    for sub in ("image_2", "image_3", "calib", "gt_image_2", "disp"):
+        (split / sub).mkdir(parents=True)
+    cv2.imwrite(str(split / "image_2" / "um_000000.png"), cv2.cvtColor(f.rgb, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(split / "image_3" / "um_000000.png"),
+                cv2.cvtColor(f.right, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(split / "disp" / "um_000000.png"),
+                np.round(f.disparity * 256).astype(np.uint16))
+    gt = np.zeros(f.rgb.shape, np.uint8)
+    gt[..., 2] = 255                                  # red: non-road (BGR)
+    gt[f.label == 1] = (255, 0, 255)                  # magenta: road
+    cv2.imwrite(str(split / "gt_image_2" / "um_road_000000.png"), gt)
+    i = f.intrinsics
+    p2 = f"{i.fx} 0 {i.cx} 0 0 {i.fy} {i.cy} 0 0 0 1 0"
+    p3 = f"{i.fx} 0 {i.cx} {-i.fx * i.baseline} 0 {i.fy} {i.cy} 0 0 0 1 0"
+    (split / "calib" / "um_000000.txt").write_text(
+        "".join(f"P{k}: {p2 if k < 3 else p3}\n" for k in range(4)))
+    return root
+
+
+@pytest.mark.parametrize("layout", ["gmrp", "kitti", "synthetic"])
+def test_images_of_each_layout(layout, tmp_path, capsys):
+    from edge.data.synthetic import SceneConfig, write_dataset
+
+    extra: list[str] = []
+    if layout == "gmrp":
+        root = Path(__file__).resolve().parents[3] / "shared" / "data" / "gmrp"
+        if not root.is_dir():
+            pytest.skip("the GMRP samples beside the brief are not here")
+    elif layout == "kitti":
+        root = _kitti_folder(tmp_path / "kitti")
+    else:
+        root = tmp_path / "synth"
+        write_dataset(root, SceneConfig(height=64, width=96), count=2)
+        extra = ["--disparity", "stereo"]              # match the pair, ignore the depth
+    out = tmp_path / "out"
+    rc = main(["--images", str(root), "--frames", "2", "--out", str(out), "--save-masks",
+               "--no-progress", "--json", *extra])
+    res = capsys.readouterr()
+    assert rc == 0, res.err
+    summary = json.loads(res.out)
+    assert summary["frames_processed"] >= 1 and summary["iou"]["drivable"] > 30
+    config = yaml.safe_load((out / "run.yaml").read_text())
+    assert config["source"]["layout"] == layout
+    if extra:
+        assert config["pipeline"]["disparity"] == "stereo"
+        assert config["pipeline"]["stereo_resolved"]["num_disparities"] == 16
+    assert len(list((out / "masks").glob("*.png"))) == summary["frames_processed"]

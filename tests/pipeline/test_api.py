@@ -83,8 +83,10 @@ def test_three_channel_model_needs_calibrated_intrinsics(tmp_path, scene):
     path = write_toy_model(tmp_path / "normal.onnx", modality="normal", channels=3)
     pipe = Pipeline(path, precompile=False)
     with pytest.raises(InputError, match="'normal' modality .3 channel.*pass --rig"):
-        pipe.check_source("camera 0", geometry="stereo", calibrated=False)
-    pipe.check_source("the synthetic demo", geometry="stereo", calibrated=True)
+        pipe.check_source("camera 0", provides={"stereo"}, calibrated=False)
+    pipe.check_source("the synthetic demo", provides={"stereo"}, calibrated=True)
+    with pytest.raises(InputError, match="neither a stereo pair nor depth"):
+        pipe.check_source("KITTI without image_3", provides=set(), calibrated=True)
     r = Pipeline(path, precompile=False, intrinsics=scene.intrinsics).process(
         scene.rgb, scene.right)
     assert r.mode == "model" and r.classes.shape == scene.rgb.shape[:2]

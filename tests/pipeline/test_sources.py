@@ -90,7 +90,8 @@ def test_dataset_and_demo_sources(tmp_path):
     write_dataset(tmp_path / "synth", SceneConfig(height=64, width=96), count=3)
     with DatasetSource(tmp_path / "synth", frames=2) as src:
         frames = list(src)
-    assert src.layout == "synthetic" and src.geometry == "disparity" and len(frames) == 2
+    assert src.layout == "synthetic" and len(frames) == 2
+    assert src.provides == {"disparity", "depth", "stereo"}
     assert frames[0].label is not None and frames[0].right is not None
     with pytest.raises(InputError, match="does not exist"):
         DatasetSource(tmp_path / "nowhere").open()
