@@ -428,27 +428,42 @@ class VideoSource(Source):
                 "rig": self.rig is not None}
 
 
-def parse_camera(spec: str) -> list[int] | str:
-    """``"0"`` -> [0]; ``"0,1"`` -> [0, 1] (two cameras); ``"realsense"`` -> "realsense".
+def parse_camera(spec: str) -> list[int | str] | str:
+    """Parse ``--camera``: device indices, device paths or stream URLs, or ``realsense``.
+
+    ``"0"`` -> [0]; ``"0,1"`` -> [0, 1] (left, right); ``"/dev/video2"`` ->
+    ["/dev/video2"]; ``"rtsp://robot/left,rtsp://robot/right"`` -> two URLs;
+    ``"realsense"`` -> "realsense".
 
     Raises:
         InputError: anything else.
     """
-    text = str(spec).strip().lower()
-    if text in ("realsense", "rs"):
+    text = str(spec).strip()
+    if text.lower() in ("realsense", "rs"):
         return "realsense"
     parts = [p.strip() for p in text.split(",")]
-    if not 1 <= len(parts) <= 2 or not all(p.isdigit() for p in parts):
+    out: list[int | str] = []
+    for part in parts:
+        if part.isdigit():
+            out.append(int(part))
+        elif "/" in part:
+            out.append(part)
+        else:
+            out = []
+            break
+    if not 1 <= len(out) <= 2:
         raise InputError(f"--camera {spec!r}: use a device index (0), two indices for a "
-                         f"left,right pair (0,1) or 'realsense'")
-    return [int(p) for p in parts]
+                         f"left,right pair (0,1), a device path or stream URL, or 'realsense'")
+    return out
 
 
 class CameraSource(Source):
     """A live stereo camera: one side-by-side device, or two devices (left, right).
 
     Args:
-        devices: one index (side-by-side frames) or two (left, right).
+        devices: one device (side-by-side frames) or two (left, right): indices,
+            device paths (``/dev/video0``) or anything ``cv2.VideoCapture``
+            opens (stream URLs, GStreamer pipelines).
         rig: stereo rig file of one eye (None: unrectified, default intrinsics).
         size: requested capture (width, height) per device; None = the
             rig's (doubled in width for side-by-side) or the device default.
@@ -457,7 +472,7 @@ class CameraSource(Source):
 
     live = True
 
-    def __init__(self, devices: list[int], *, rig: Rig | None = None,
+    def __init__(self, devices: list[int | str], *, rig: Rig | None = None,
                  size: tuple[int, int] | None = None, fps: float | None = None) -> None:
         super().__init__()
         if not 1 <= len(devices) <= 2:
@@ -482,9 +497,10 @@ class CameraSource(Source):
             if not cap.isOpened():
                 for c in caps:
                     c.release()
+                where = f"/dev/video{index}" if isinstance(index, int) else "the path or URL"
                 raise InputError(f"camera {index} cannot be opened (no such device, or it is "
-                                 f"busy); check /dev/video{index} or pass another --camera "
-                                 f"index, or --demo to run without hardware")
+                                 f"busy); check {where} or pass another --camera, or --demo "
+                                 f"to run without hardware")
             if self.size is not None:
                 cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.size[0])
                 cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.size[1])

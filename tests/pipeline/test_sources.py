@@ -12,6 +12,7 @@ from edge.pipeline import (
     CorruptFrame,
     DatasetSource,
     DemoSource,
+    ReadFailure,
     VideoSource,
     parse_camera,
 )
@@ -102,3 +103,35 @@ def test_dataset_and_demo_sources(tmp_path):
         frames = list(demo)
     assert len(frames) == 2 and frames[0].disparity is None and frames[0].right is not None
     assert frames[1].timestamp == pytest.approx(0.1) and frames[0].label is not None
+
+
+def test_camera_source_on_capture_devices(tmp_path):
+    """The live path (grab both, then retrieve) on real VideoCapture "devices" (files)."""
+    write_sbs_video(tmp_path / "sbs.mp4", 3)
+    cam = CameraSource([str(tmp_path / "sbs.mp4")]).open()
+    first = cam.read()
+    assert cam.live and first.rgb.shape == (96, 128, 3) and first.right.shape == (96, 128, 3)
+    assert first.name == "frame_000000" and first.timestamp > 1e9      # wall clock
+    cam.read(), cam.read()
+    with pytest.raises(ReadFailure, match="returned no frame"):       # the stream stopped
+        cam.read()
+    cam.reopen()
+    assert cam.read().rgb.shape == (96, 128, 3)
+    cam.close()
+    # two "devices": left and right halves as separate streams
+    import cv2
+
+    frames = write_sbs_video(tmp_path / "both.mp4", 2)
+    for name, half in (("left", np.s_[:, :128]), ("right", np.s_[:, 128:])):
+        w = cv2.VideoWriter(str(tmp_path / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
+                            10, (128, 96))
+        for f in frames:
+            w.write(cv2.cvtColor(np.ascontiguousarray(f[half]), cv2.COLOR_RGB2BGR))
+        w.release()
+    pair = CameraSource([str(tmp_path / "left.mp4"), str(tmp_path / "right.mp4")]).open()
+    f = pair.read()
+    assert pair.description.startswith("camera ") and f.rgb.shape == (96, 128, 3)
+    assert np.abs(f.right.astype(int) - frames[0][:, 128:]).mean() < 8
+    pair.close()
+    assert parse_camera("/dev/video2") == ["/dev/video2"]
+    assert parse_camera("rtsp://r/left,rtsp://r/right") == ["rtsp://r/left", "rtsp://r/right"]
