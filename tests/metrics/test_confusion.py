@@ -1,0 +1,93 @@
+"""Confusion-matrix scores against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from edge.metrics import ConfusionMatrix, SegmentationMetrics, class_scores
+
+LABEL = np.array([[0, 0, 1, 1], [1, 2, 2, 255]], np.uint8)
+PRED = np.array([[0, 1, 1, 1], [2, 2, 0, 1]], np.uint8)
+
+
+def test_matrix_counts_and_ignores_void():
+    cm = ConfusionMatrix(3)
+    cm.update(LABEL, PRED)
+    np.testing.assert_array_equal(cm.matrix, [[1, 1, 0], [0, 2, 1], [1, 0, 1]])
+    assert cm.total == 7
+
+
+def test_scores_by_hand():
+    cm = ConfusionMatrix(3)
+    cm.update(LABEL, PRED)
+    d = cm.scores(1)   # TP 2, FP 1, FN 1
+    assert (d.tp, d.fp, d.fn) == (2, 1, 1)
+    assert d.precision == pytest.approx(2 / 3)
+    assert d.recall == pytest.approx(2 / 3)
+    assert d.fscore == pytest.approx(2 / 3)
+    assert d.iou == pytest.approx(0.5)
+    a = cm.scores(2)   # TP 1, FP 1, FN 1
+    assert (a.precision, a.recall, a.fscore) == pytest.approx((0.5, 0.5, 0.5))
+    assert a.iou == pytest.approx(1 / 3)
+
+
+def test_asymmetric_matrix_by_hand():
+    m = np.array([[50, 3, 2], [4, 30, 6], [1, 9, 10]])
+    s = class_scores(m, 2)     # TP 10, FP 8, FN 10
+    p, r = 10 / 18, 10 / 20
+    assert s.precision == pytest.approx(p)
+    assert s.recall == pytest.approx(r)
+    assert s.fscore == pytest.approx(2 * p * r / (p + r))
+    assert s.iou == pytest.approx(10 / 28)
+
+
+def test_absent_class_is_nan_and_missed_class_scores_zero():
+    m = np.array([[5, 0, 0], [0, 5, 0], [0, 0, 0]])
+    s = class_scores(m, 2)
+    assert math.isnan(s.precision) and math.isnan(s.iou) and math.isnan(s.fscore)
+    m = np.array([[5, 0, 0], [0, 5, 0], [3, 0, 0]])   # present, never predicted
+    s = class_scores(m, 2)
+    assert math.isnan(s.precision)
+    assert s.recall == 0.0 and s.fscore == 0.0 and s.iou == 0.0
+
+
+def test_streaming_equals_one_shot_and_merge():
+    rng = np.random.default_rng(0)
+    labels = rng.integers(0, 3, (6, 8, 9)).astype(np.uint8)
+    preds = rng.integers(0, 3, (6, 8, 9)).astype(np.uint8)
+    one = ConfusionMatrix(3)
+    one.update(labels, preds)
+    a, b = ConfusionMatrix(3), ConfusionMatrix(3)
+    for i in range(3):
+        a.update(labels[i], preds[i])
+    for i in range(3, 6):
+        b.update(labels[i], preds[i])
+    a.merge(b)
+    np.testing.assert_array_equal(a.matrix, one.matrix)
+
+
+def test_out_of_range_labels_are_refused():
+    cm = ConfusionMatrix(3)
+    with pytest.raises(ValueError, match="label values"):
+        cm.update(np.array([[3]]), np.array([[0]]))
+    with pytest.raises(ValueError, match="shape"):
+        cm.update(np.zeros((2, 2)), np.zeros((2, 3)))
+
+
+def test_benchmark_means_exclude_background():
+    probs = np.zeros((3,) + LABEL.shape, np.float32)
+    for c in range(3):
+        probs[c][PRED == c] = 1.0
+    m = SegmentationMetrics(("background", "drivable", "anomaly"))
+    m.update(probs, LABEL)
+    r = m.result()
+    assert r.miou == pytest.approx((0.5 + 1 / 3) / 2)
+    assert r.mfscore == pytest.approx((2 / 3 + 0.5) / 2)
+    j = r.to_json(setup="E", dataset="unit")
+    assert j["classes"]["drivable"]["iou"] == pytest.approx(50.0)
+    assert j["classes"]["anomaly"]["precision"] == pytest.approx(50.0)
+    assert j["miou"] == pytest.approx(100 * (0.5 + 1 / 3) / 2, abs=1e-3)
+    assert set(j) >= {"setup", "dataset", "classes", "mfscore", "miou", "map"}
