@@ -6,8 +6,9 @@ area, road anomaly), a :class:`~edge.metrics.curves.ScoreHistogram` of its
 softmax probability. :meth:`SegmentationMetrics.result` turns them into per
 class precision, recall, F-score, IoU and AP, and the means mFsc, mIoU and
 mAP over the benchmark classes only (background excluded, as in the
-paper's tables). Classes absent from a set (no labels, no predictions) have
-NaN scores and are left out of the means.
+paper's tables). A benchmark class without ground-truth pixels in the set
+(the model has no such output, or the set has none of it, e.g. road
+anomalies on KITTI road) has NaN scores and is left out of the means.
 
 The metrics file (BRIEF §9) is :meth:`SegmentationResult.to_json`: values
 in percent, ``null`` for undefined scores.
@@ -171,7 +172,9 @@ class SegmentationMetrics:
         classes: dict[str, dict[str, float]] = {}
         curves: dict[str, PRCurve] = {}
         for name in BENCHMARK_CLASSES:
-            if name not in self.indices:
+            if name not in self.indices or not self.confusion.matrix[self.indices[name]].any():
+                # no such output, or no ground truth of it in the set (e.g. anomalies on
+                # KITTI road): not part of this benchmark, so no scores and not in the means
                 classes[name] = dict.fromkeys(_SCORE_KEYS, math.nan)
                 continue
             s = self.confusion.scores(self.indices[name])

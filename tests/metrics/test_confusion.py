@@ -91,3 +91,15 @@ def test_benchmark_means_exclude_background():
     assert j["classes"]["anomaly"]["precision"] == pytest.approx(50.0)
     assert j["miou"] == pytest.approx(100 * (0.5 + 1 / 3) / 2, abs=1e-3)
     assert set(j) >= {"setup", "dataset", "classes", "mfscore", "miou", "map"}
+
+
+def test_class_without_ground_truth_is_left_out_of_the_means():
+    label = np.array([[0, 1, 1, 0]], np.uint8)                 # no anomaly pixels
+    probs = np.zeros((3, 1, 4), np.float32)
+    probs[[0, 1, 1, 2], 0, [0, 1, 2, 3]] = 1.0                 # one false anomaly
+    m = SegmentationMetrics(("background", "drivable", "anomaly"))
+    m.update(probs, label)
+    r = m.result()
+    assert all(math.isnan(v) for v in r.classes["anomaly"].values())
+    assert r.miou == pytest.approx(r.classes["drivable"]["iou"]) == pytest.approx(1.0)
+    assert r.to_json(setup="A", dataset="x")["classes"]["anomaly"]["iou"] is None
