@@ -25,16 +25,26 @@ The project's reading of the algorithm, stage by stage:
    its disparity span. The search runs on every ``coarse_step``-th slope,
    then on all slopes around the best one. Ties go to the smaller slope,
    then the smaller intercept.
-3. **Coarse drivable area**: valid pixels within ``line_tolerance`` pixels
-   of that line. The closed form of Fan et al. (T-ITS, BRIEF §5) is
-   evaluated on their sums (n, Su, Sv, Sd, Su2, Sv2, Sdu, Sdv, Suv, plus
-   Sdd for the residual). ``theta`` solves ``A sin(2 theta) + B cos(2 theta)
-   + C = 0``; the two roots (``2 theta = atan2(A, B) +- acos(-C / hypot(A,
-   B))``) are the brief's ``atan((A +- sqrt(A^2 + B^2 - C^2)) / (B - C))``
-   without its division by ``B - C``; the root maximising
-   ``d^T T (T^T T)^-1 T^T d`` (minimising E(theta), Eq. 2) is kept, then
-   ``a = (T^T T)^-1 T^T d`` (Eq. 3). Coordinates are centred on the image
-   centre for conditioning (only a0 changes, converted back).
+3. **Coarse roll and drivable area.** The road line's slope holds in every
+   vertical strip of the image but, under roll, its intercept does not: the
+   road's disparity at the bottom row moves linearly with ``u``
+   (``pu = -a1 sin(theta)``). The valid pixels of each of ``roll_strips``
+   strips vote, at the line's slope, for that bottom-row disparity; a
+   weighted line through the strips' vote peaks gives ``pu``
+   (:func:`_strip_plane`). Without it a rolled wide image smears the road in
+   v-disparity over ``a1 sin(theta) W`` pixels (29 px at 1242 columns and
+   5 deg) and a band around the line keeps only a narrow, biased strip. With
+   ``roll`` given, ``pu = -c1 tan(theta)``. The coarse road is the valid
+   pixels within ``line_tolerance`` of that plane. The closed form of Fan et
+   al. (T-ITS, BRIEF §5) is evaluated on their sums (n, Su, Sv, Sd, Su2, Sv2,
+   Sdu, Sdv, Suv, plus Sdd for the residual). ``theta`` solves
+   ``A sin(2 theta) + B cos(2 theta) + C = 0``; the two roots
+   (``2 theta = atan2(A, B) +- acos(-C / hypot(A, B))``) are the brief's
+   ``atan((A +- sqrt(A^2 + B^2 - C^2)) / (B - C))`` without its division by
+   ``B - C``; the root maximising ``d^T T (T^T T)^-1 T^T d`` (minimising
+   E(theta), Eq. 2) is kept, then ``a = (T^T T)^-1 T^T d`` (Eq. 3).
+   Coordinates are centred on the image centre for conditioning (only a0
+   changes, converted back).
 4. **Refinement on inliers**, at most ``refine_iterations`` times: pixels
    with ``|d - f| <= k sigma`` (clipped to [``min_inlier_tolerance``,
    ``max_inlier_tolerance``]) are refitted. ``k`` anneals from
@@ -103,7 +113,9 @@ class DTOptions:
         n_slopes: size of the geometric slope grid.
         coarse_step: the coarse Hough pass uses every coarse_step-th slope.
         line_tolerance: half-width of the Hough window and of the coarse
-            road band around the line, pixels.
+            road band, pixels.
+        roll_strips: vertical strips for the coarse roll (stage 3); 1 turns
+            it off (the band then follows the v-disparity line).
         refine_iterations: maximum number of refits on inliers.
         fit_stride: the coarse fit and the refits visit every fit_stride-th
             row and column; one last fit on all pixels follows (1 = all
@@ -133,6 +145,7 @@ class DTOptions:
     n_slopes: int = 256
     coarse_step: int = 4
     line_tolerance: float = 1.5
+    roll_strips: int = 4
     refine_iterations: int = 8
     fit_stride: int = 2
     start_sigma: float = 2.5
@@ -141,7 +154,7 @@ class DTOptions:
     mask_sigma: float = 3.0
     min_inlier_tolerance: float = 0.25
     max_inlier_tolerance: float = 4.0
-    convergence: float = 1e-3
+    convergence: float = 1e-2
     min_pixels: int = 64
     max_abs_roll: float = math.radians(20.0)
     max_residual_std: float = 2.0
@@ -163,7 +176,7 @@ class DTOptions:
         positive = ("epsilon", "max_disparity", "bin_width", "min_slope", "line_tolerance",
                     "inlier_sigma", "mask_sigma", "min_inlier_tolerance", "convergence",
                     "max_abs_roll", "max_residual_std", "n_slopes", "coarse_step",
-                    "min_cell_count", "min_pixels", "fit_stride")
+                    "min_cell_count", "min_pixels", "fit_stride", "roll_strips")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"DTOptions.{name}={getattr(self, name)!r} must be > 0")
@@ -411,6 +424,28 @@ def _apply(disp: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps:
     return out, mask
 
 
+@njit(cache=True)
+def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d: float,
+                 n_strips: int, stride: int) -> np.ndarray:
+    """Per vertical strip, votes for the road line's disparity at the bottom row.
+
+    A valid pixel (every ``stride``-th row and column) in column ``u`` belongs
+    to strip ``u * n_strips // W`` and votes for bin
+    ``floor((d + c1 (H - 1 - v)) / bin_width)``. Returns (n_strips, n_bins) int64.
+    """
+    h, w = disp.shape
+    acc = np.zeros((n_strips, n_bins), np.int64)
+    for v in range(0, h, stride):
+        lift = c1 * (h - 1 - v)
+        for u in range(0, w, stride):
+            d = np.float64(disp[v, u])
+            if d > 0.0 and d < max_d:
+                e = int(math.floor((d + lift) * inv_bin))
+                if e < n_bins:
+                    acc[u * n_strips // w, e] += 1
+    return acc
+
+
 # ----------------------------------------------------------------------------- host math
 
 
@@ -499,6 +534,11 @@ class _CpuBackend:
               tol: float, max_d: float) -> tuple[np.ndarray, np.ndarray]:
         return _apply(handle, q0, pu, pv, delta, eps, tol, max_d)
 
+    @staticmethod
+    def strip_votes(handle: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d: float,
+                    n_strips: int, stride: int) -> np.ndarray:
+        return _strip_votes(handle, c1, inv_bin, n_bins, max_d, n_strips, stride)
+
 
 def _backend(device: str) -> Any:
     if _jit.resolve_device(device) == "cuda":
@@ -533,6 +573,50 @@ def _hough_line(hist: np.ndarray, opts: DTOptions) -> tuple[float, float] | None
 def _pick(ks: np.ndarray, best_e: np.ndarray, best_s: np.ndarray) -> tuple[int, int, float]:
     i = int(np.argmax(best_s))            # first maximum: smallest slope wins ties
     return int(ks[i]), int(best_e[i]), float(best_s[i])
+
+
+def _strip_plane(acc: np.ndarray, c1: float, shape: tuple[int, int], opts: DTOptions
+                 ) -> tuple[float, float] | None:
+    """Coarse (p_bottom, pu) of the road plane from the strips' bottom-row disparities.
+
+    Each strip's peak is the window of ``2 w + 1`` bins with most votes; its
+    position is the vote centroid in that window. The strips whose peak has
+    at least a quarter of the best strip's votes are fitted with a weighted
+    line ``d_bottom(u) = p_bottom + pu (u - (W-1)/2)`` (weights = votes),
+    strips off it by more than ``2 line_tolerance`` are dropped and the line
+    refitted. None when fewer than two strips agree.
+    """
+    h, w = shape
+    k_strips, n_bins = acc.shape
+    win = opts.window_bins
+    csum = np.concatenate([np.zeros((k_strips, 1), np.int64), np.cumsum(acc, axis=1)], axis=1)
+    lo = np.clip(np.arange(n_bins) - win, 0, n_bins)
+    hi = np.clip(np.arange(n_bins) + win + 1, 0, n_bins)
+    scores = csum[:, hi] - csum[:, lo]
+    peaks = np.argmax(scores, axis=1)
+    votes = scores[np.arange(k_strips), peaks].astype(np.float64)
+    centre = np.empty(k_strips)
+    for k in range(k_strips):
+        bins = np.arange(lo[peaks[k]], hi[peaks[k]])
+        weight = acc[k, bins]
+        centre[k] = ((bins + 0.5) * weight).sum() / max(int(weight.sum()), 1) * opts.bin_width
+    first = (np.arange(k_strips) * w + k_strips - 1) // k_strips
+    last = (np.arange(1, k_strips + 1) * w + k_strips - 1) // k_strips - 1
+    uc = (first + last) / 2.0 - (w - 1) / 2.0
+    keep = votes >= 0.25 * votes.max() if votes.max() > 0 else np.zeros(k_strips, bool)
+    fit = None
+    for _ in range(2):
+        if keep.sum() < 2:
+            return None
+        sw, su, suu = votes[keep].sum(), (votes * uc)[keep].sum(), (votes * uc * uc)[keep].sum()
+        sd, sud = (votes * centre)[keep].sum(), (votes * uc * centre)[keep].sum()
+        det = sw * suu - su * su
+        if not det > 0:
+            return None
+        pu = (sw * sud - su * sd) / det
+        fit = ((sd - pu * su) / sw, pu)
+        keep = keep & (np.abs(centre - (fit[0] + pu * uc)) <= 2 * opts.line_tolerance)
+    return fit
 
 
 # ----------------------------------------------------------------------------- driver
@@ -637,13 +721,23 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     if line is None:
         return fallback("no road line in the v-disparity image")
     c0, c1 = line
-    # coarse road: the band around the v-disparity line (a plane with pu = 0)
+    # coarse road: a band around a plane with the line's slope; its u-gradient from the
+    # given roll, else from the strips (0 when they do not agree: the v-disparity line)
     q0, pu, pv = c0 + c1 * v0, 0.0, c1
+    stride = opts.fit_stride
+    if roll is not None:
+        pu = -c1 * math.tan(roll)
+        q0 = c0 + c1 * v0                       # the line passes through the image centre
+    elif opts.roll_strips > 1:
+        votes = backend.strip_votes(handle, c1, 1.0 / opts.bin_width, opts.n_bins, max_d,
+                                    opts.roll_strips, stride)
+        strip = _strip_plane(votes, c1, shape, opts)
+        if strip is not None:
+            q0, pu = strip[0] - c1 * v0, strip[1]
     tol, ratio = opts.line_tolerance, 1.0     # window; noise std it keeps (coarse: none)
     k_used = math.inf                         # window of the current fit, in sigmas
     fit = None
     corners = np.array([[-u0, -v0], [u0, -v0], [-u0, v0], [u0, v0]])
-    stride = opts.fit_stride
     for it in range(opts.refine_iterations + 1):
         sums = backend.road_sums(handle, q0, pu, pv, tol, max_d, stride)
         new = _solve(sums, roll) if sums[0] * stride * stride >= opts.min_pixels else None

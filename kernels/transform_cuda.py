@@ -11,6 +11,8 @@ results as the CPU kernels:
   shared-memory tree reduction per 16x16 block, one float64 atomic add per
   block and sum (the order of additions differs from the CPU, so sums agree
   to rounding, ~1e-15 relative);
+- ``strip_votes``: the strips' bottom-row votes of the coarse roll, with
+  atomics like the histogram;
 - ``apply``: T-Disp and road mask per pixel;
 - ``normals``: the SNE estimator per pixel (``kernels/modalities.py``).
 
@@ -29,7 +31,7 @@ from numba import cuda, float64, int32
 
 from kernels import jit as _jit  # noqa: F401  (numba cache set-up)
 
-__all__ = ["CudaBackend", "apply", "normals", "road_sums", "vdisparity"]
+__all__ = ["CudaBackend", "apply", "normals", "road_sums", "strip_votes", "vdisparity"]
 
 _BLOCK = (16, 16)
 _THREADS = _BLOCK[0] * _BLOCK[1]
@@ -56,6 +58,19 @@ def _k_vdisparity(disp, inv_bin, n_bins, max_d, hist):  # noqa: ANN001
             if b >= n_bins:
                 b = n_bins - 1
             cuda.atomic.add(hist, (v, b), 1)
+
+
+@cuda.jit
+def _k_strip_votes(disp, c1, inv_bin, n_bins, max_d, n_strips, stride, acc):  # noqa: ANN001
+    j, i = cuda.grid(2)
+    u, v = j * stride, i * stride
+    h, w = disp.shape
+    if v < h and u < w:
+        d = float64(disp[v, u])
+        if d > 0.0 and d < max_d:
+            e = int32(math.floor((d + c1 * (h - 1 - v)) * inv_bin))
+            if e < n_bins:
+                cuda.atomic.add(acc, (u * n_strips // w, e), 1)
 
 
 @cuda.jit
@@ -231,6 +246,18 @@ def road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
     return out.copy_to_host()
 
 
+def strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d: float,
+                n_strips: int, stride: int) -> np.ndarray:
+    """(n_strips, n_bins) int64 bottom-row votes per strip (see ``transform._strip_votes``)."""
+    d = _to_device(disp)
+    acc = cuda.to_device(np.zeros((n_strips, n_bins), np.int32))
+    h, w = d.shape
+    grid = _grid(((h + stride - 1) // stride, (w + stride - 1) // stride))
+    _k_strip_votes[grid, _BLOCK](d, float(c1), float(inv_bin), int(n_bins), float(max_d),
+                                 int(n_strips), int(stride), acc)
+    return acc.copy_to_host().astype(np.int64)
+
+
 def apply(disp: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps: float,
           tol: float, max_d: float) -> tuple[np.ndarray, np.ndarray]:
     """T-Disp (H, W) float32 and road mask (H, W) bool (see ``transform._apply``)."""
@@ -258,3 +285,4 @@ class CudaBackend:
     vdisparity = staticmethod(vdisparity)
     road_sums = staticmethod(road_sums)
     apply = staticmethod(apply)
+    strip_votes = staticmethod(strip_votes)

@@ -37,6 +37,9 @@ def main() -> int:
         out[f"sums_rel_err_{stride}"] = float(np.max(np.abs(sums_c - sums_g)
                                                     / np.maximum(np.abs(sums_c), 1)))
         out[f"sums_n_{stride}"] = float(sums_g[0])
+    votes_c = cpu._strip_votes(d, 0.8, 1.0, opts.n_bins, opts.max_disparity, 4, 2)
+    votes_g = gpu.strip_votes(d, 0.8, 1.0, opts.n_bins, opts.max_disparity, 4, 2)
+    out["votes_equal"] = bool(np.array_equal(votes_c, votes_g)) and int(votes_g.sum()) > 50
     t_c, m_c = cpu._apply(d, 8.0, 0.01, 0.3, 30.0, 0.01, 2.5, opts.max_disparity)
     t_g, m_g = gpu.apply(d, 8.0, 0.01, 0.3, 30.0, 0.01, 2.5, opts.max_disparity)
     out["apply_max_diff"] = float(np.abs(t_c - t_g).max())

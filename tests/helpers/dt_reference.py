@@ -27,6 +27,8 @@ __all__ = [
     "normals_ref",
     "road_residual_std",
     "road_sums_ref",
+    "strip_plane_ref",
+    "strip_votes_ref",
     "transform_ref",
     "vdisparity_ref",
 ]
@@ -103,6 +105,49 @@ def hough_line_ref(hist: np.ndarray, opts: DTOptions) -> tuple[float, float] | N
     k, e = int(fine[j // opts.n_bins]), j % opts.n_bins
     c1 = float(slopes[k])
     return (e + 0.5) * opts.bin_width - c1 * (rows - 1), c1
+
+
+def strip_votes_ref(d: np.ndarray, c1: float, opts: DTOptions, n_strips: int,
+                    stride: int) -> np.ndarray:
+    """(n_strips, n_bins) votes of every stride-th pixel for its bottom-row disparity bin."""
+    h, w = d.shape
+    vv, uu = np.mgrid[0:h:stride, 0:w:stride]
+    sub = d[::stride, ::stride].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = _valid(d[::stride, ::stride]) & (sub < opts.max_disparity)
+    e = np.floor((sub + c1 * (h - 1 - vv)) * (1.0 / opts.bin_width)).astype(np.int64)
+    ok &= e < opts.n_bins
+    strip = uu * n_strips // w
+    flat = np.bincount((strip * opts.n_bins + e)[ok], minlength=n_strips * opts.n_bins)
+    return flat.reshape(n_strips, opts.n_bins).astype(np.int64)
+
+
+def strip_plane_ref(votes: np.ndarray, w: int, opts: DTOptions) -> tuple[float, float] | None:
+    """(p_bottom, pu): weighted line through the strips' vote peaks (one rejection pass)."""
+    k_strips, n_bins = votes.shape
+    win = opts.window_bins
+    kernel = np.ones(2 * win + 1, np.int64)
+    scores = np.stack([np.convolve(row, kernel, mode="same") for row in votes])
+    peaks = scores.argmax(axis=1)
+    weight = scores[np.arange(k_strips), peaks].astype(np.float64)
+    centre = np.empty(k_strips)
+    for k, p in enumerate(peaks):
+        bins = np.arange(max(p - win, 0), min(p + win + 1, n_bins))
+        centre[k] = ((bins + 0.5) * votes[k, bins]).sum() / max(votes[k, bins].sum(), 1)
+    centre *= opts.bin_width
+    cols = np.arange(w)
+    strip = cols * k_strips // w
+    uc = np.array([cols[strip == k].mean() for k in range(k_strips)]) - (w - 1) / 2.0
+    keep = weight >= 0.25 * weight.max() if weight.max() > 0 else np.zeros(k_strips, bool)
+    fit = None
+    for _ in range(2):
+        if keep.sum() < 2:
+            return None
+        design = np.stack([np.ones(keep.sum()), uc[keep]], 1) * np.sqrt(weight[keep])[:, None]
+        sol = np.linalg.lstsq(design, centre[keep] * np.sqrt(weight[keep]), rcond=None)[0]
+        fit = (float(sol[0]), float(sol[1]))
+        keep &= np.abs(centre - (sol[0] + sol[1] * uc)) <= 2 * opts.line_tolerance
+    return fit
 
 
 def road_sums_ref(d: np.ndarray, q0: float, pu: float, pv: float, tol: float,
@@ -230,6 +275,13 @@ def transform_ref(d: np.ndarray, opts: DTOptions | None = None,
         return fallback("no road line")
     c0, c1 = line
     q0, pu, pv = c0 + c1 * v0, 0.0, c1
+    if roll is not None:
+        pu = -c1 * math.tan(roll)
+    elif opts.roll_strips > 1:
+        votes = strip_votes_ref(d, c1, opts, opts.roll_strips, opts.fit_stride)
+        strip = strip_plane_ref(votes, w, opts)
+        if strip is not None:
+            q0, pu = strip[0] - c1 * v0, strip[1]
     tol, ratio, k_used = opts.line_tolerance, 1.0, math.inf
     fit = None
     theta = a1 = sigma = 0.0

@@ -33,6 +33,7 @@ def test_simulator_is_seen_as_a_cuda_device(simulated):
 
 def test_vdisparity_histogram_with_atomics_equals_cpu(simulated):
     assert simulated["hist_equal"] and simulated["hist_count"] > 300
+    assert simulated["votes_equal"]
 
 
 def test_road_sums_block_reduction_equals_cpu(simulated):
