@@ -115,6 +115,21 @@ def test_accuracy_on_fifty_synthetic_scenes():
     assert max(ratios) <= 1.5
 
 
+def test_rolled_wide_frames():
+    """At 1242 columns a 5 deg roll smears the road over ~30 px of v-disparity: the
+    coarse roll from the vertical strips must recover it (and the numpy reference agrees)."""
+    cfg = SceneConfig(height=375, width=1242, anomalies=(6, 20))
+    for seed in (1, 5, 8, 10):          # rolls of 2.8, -2.9, -4.9, 4.6 deg
+        frame = render_scene(cfg, seed, right=False)
+        assert abs(math.degrees(frame.truth.roll)) > 2.5
+        dt = kernels.transform_disparity(frame.disparity, device="cpu")
+        assert dt.status == "ok"
+        assert abs(math.degrees(dt.roll - frame.truth.roll)) <= 0.1
+        assert abs(dt.roll - ref.transform_ref(frame.disparity).roll) <= 1e-6
+        no_strips = kernels.transform_disparity(frame.disparity, device="cpu", roll_strips=1)
+        assert abs(math.degrees(no_strips.roll - frame.truth.roll)) > 0.2   # what it fixes
+
+
 def test_real_gmrp_frames_against_their_labels(gmrp):
     """BRIEF §5: the coarse road must come first; fitting all pixels gives a wild roll."""
     for frame in gmrp:
