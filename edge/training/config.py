@@ -1,0 +1,168 @@
+"""Training hyper-parameters: the frozen :class:`TrainConfig` and the split of ``--set`` keys.
+
+Defaults follow the paper and the official RTFNet code (SGD, lr 0.01,
+momentum 0.9, weight decay 5e-4, ExponentialLR 0.95 per epoch, random flip
+and RandomCrop(crop_rate=0.1), batch 2). ``--set key=value`` goes to
+whichever of :class:`edge.config.ModelConfig` / :class:`TrainConfig`
+defines the key (the two share no field names); an unknown key is a
+ConfigError that names it and the closest known key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from edge.config import ModelConfig, apply_overrides
+from edge.errors import ConfigError
+
+__all__ = ["OPTIMIZERS", "TrainConfig", "cache_root", "load_train_config", "split_overrides"]
+
+OPTIMIZERS = ("sgd", "adamw")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run besides the network and the data paths.
+
+    Attributes:
+        lr: initial learning rate.
+        momentum: SGD momentum (AdamW: beta1).
+        weight_decay: L2 weight decay (AdamW: decoupled decay).
+        lr_decay: ExponentialLR gamma, applied once per epoch.
+        optimizer: ``sgd`` (the paper's) or ``adamw``.
+        epochs: epochs to train (the total, counting those of a resumed run).
+        batch_size: samples per step **per process** (global batch =
+            batch_size x world size under torchrun).
+        steps_per_epoch: cap on the optimiser steps of an epoch (0 = a full pass).
+        crop: random crop (RTFNet's RandomCrop crop_rate): up to this fraction
+            of the height / width is cut from each side, then the sample is
+            resized back to the input size; 0 disables it.
+        flip: random horizontal flip with probability 0.5.
+        shuffle: shuffle the training set every epoch.
+        seed: seeds the weights, the shuffling and the augmentation.
+        workers: DataLoader worker processes per training process.
+        class_weights: cross-entropy weight per class (empty = uniform).
+        freeze_bn: keep BatchNorm layers in eval mode (running statistics
+            frozen) while training: small batches, fine-tuning, DDP tests.
+        val_fraction: with no validation set, hold out this fraction of the
+            training folder (seeded by ``seed``); 0 = no validation.
+        train_list, val_list: files listing frame names (one per line) that
+            select the training / validation frames (the paper's split files).
+        val_every: validate every N epochs (and always after the last).
+        cache: cache the network inputs of every frame on disk (.npz).
+        cache_dir: cache folder (default ``$DFM_EDGE_CACHE/datasets``, with
+            ``$DFM_EDGE_CACHE`` defaulting to ``~/.cache/dfm-edge``).
+        delta: the disparity transformation's pinned delta, pixels.
+        roll: fixed-rig roll for the disparity transformation, radians
+            (None = fitted per frame).
+        log_every: also log a step record every N steps (0 = epochs only).
+    """
+
+    lr: float = 0.01
+    momentum: float = 0.9
+    weight_decay: float = 5e-4
+    lr_decay: float = 0.95
+    optimizer: str = "sgd"
+    epochs: int = 100
+    batch_size: int = 2
+    steps_per_epoch: int = 0
+    crop: float = 0.1
+    flip: bool = True
+    shuffle: bool = True
+    seed: int = 0
+    workers: int = 0
+    class_weights: tuple[float, ...] = ()
+    freeze_bn: bool = False
+    val_fraction: float = 0.0
+    train_list: str = ""
+    val_list: str = ""
+    val_every: int = 1
+    cache: bool = True
+    cache_dir: str = ""
+    delta: float = 30.0
+    roll: float | None = None
+    log_every: int = 0
+
+    def __post_init__(self) -> None:
+        if self.lr <= 0:
+            raise ConfigError(f"lr: must be > 0, got {self.lr}")
+        if self.momentum < 0 or self.momentum >= 1:
+            raise ConfigError(f"momentum: must be in [0, 1), got {self.momentum}")
+        if self.weight_decay < 0:
+            raise ConfigError(f"weight_decay: must be >= 0, got {self.weight_decay}")
+        if not 0 < self.lr_decay <= 1:
+            raise ConfigError(f"lr_decay: the per-epoch factor must be in (0, 1], got "
+                              f"{self.lr_decay}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ConfigError(f"optimizer: {self.optimizer!r} is not one of "
+                              f"{', '.join(OPTIMIZERS)}")
+        for key in ("epochs", "batch_size", "val_every"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"{key}: must be >= 1, got {getattr(self, key)}")
+        for key in ("steps_per_epoch", "workers", "log_every"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"{key}: must be >= 0, got {getattr(self, key)}")
+        if not 0 <= self.crop < 0.5:
+            raise ConfigError(f"crop: the fraction cut from each side must be in [0, 0.5), "
+                              f"got {self.crop}")
+        if not 0 <= self.val_fraction < 1:
+            raise ConfigError(f"val_fraction: must be in [0, 1), got {self.val_fraction}")
+        if any(w <= 0 for w in self.class_weights):
+            raise ConfigError(f"class_weights: must all be > 0, got {list(self.class_weights)}")
+        if self.delta < 0:
+            raise ConfigError(f"delta: must be >= 0 pixels, got {self.delta}")
+
+
+def _fields(cls: type) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def split_overrides(overrides: Mapping[str, Any] | None, *, extra: tuple[type, ...] = ()
+                    ) -> tuple[dict[str, Any], dict[str, Any], list[dict[str, Any]]]:
+    """Route ``--set`` keys to ModelConfig, TrainConfig (and any ``extra`` config classes).
+
+    Returns:
+        (model overrides, train overrides, [overrides of each ``extra`` class]).
+
+    Raises:
+        ConfigError: a key no config defines (naming the closest known key).
+    """
+    classes = (ModelConfig, TrainConfig, *extra)
+    buckets: list[dict[str, Any]] = [{} for _ in classes]
+    names = [_fields(c) for c in classes]
+    for key, value in (overrides or {}).items():
+        for bucket, known in zip(buckets, names):
+            if key in known:
+                bucket[key] = value
+                break
+        else:
+            every = sorted({n for known in names for n in known})
+            close = difflib.get_close_matches(str(key), every, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else \
+                "; see edge-train --help for the keys"
+            raise ConfigError(f"unknown --set key {key!r}{hint}")
+    return buckets[0], buckets[1], buckets[2:]
+
+
+def load_train_config(base: TrainConfig | Mapping[str, Any] | None = None,
+                      overrides: Mapping[str, Any] | None = None) -> TrainConfig:
+    """A TrainConfig from defaults, a saved dict (``config.yaml``, a checkpoint) and overrides."""
+    cfg = TrainConfig()
+    if isinstance(base, TrainConfig):
+        cfg = base
+    elif base:
+        cfg = apply_overrides(cfg, base, source="saved train config")
+    return apply_overrides(cfg, overrides, source="--set")
+
+
+def cache_root() -> Path:
+    """``$DFM_EDGE_CACHE`` or ``~/.cache/dfm-edge``: the project's cache folder (the one
+    the native library is built into)."""
+    from edge._kernels import kernels  # noqa: F401 - checks that ``kernels`` is ours
+    from kernels.native import cache_dir
+
+    return cache_dir()

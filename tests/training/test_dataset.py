@@ -1,0 +1,96 @@
+"""Training samples: the shared frame_inputs, the on-disk cache, augmentation, splits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from edge._kernels import kernels
+from edge.config import load_model_config
+from edge.data.readers import open_dataset
+from edge.errors import InputError
+from edge.models import model_metadata
+from edge.preprocess import frame_inputs
+from edge.training.dataset import Augment, SegmentationDataset
+from edge.training.splits import read_name_list, split_indices
+from tests.helpers.training_data import TINY_TRAIN_MODEL, write_tiny_dataset
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    return open_dataset(write_tiny_dataset(tmp_path_factory.mktemp("ds") / "d", 4, 7))
+
+
+@pytest.fixture(scope="module")
+def meta():
+    return model_metadata(load_model_config("E", TINY_TRAIN_MODEL))
+
+
+def test_items_are_frame_inputs(frames, meta):
+    ds = SegmentationDataset(frames, meta)
+    rgb, second, label = ds[2]
+    ref = frame_inputs(frames[2], meta)
+    np.testing.assert_array_equal(rgb.numpy(), ref.feed["rgb"][0])
+    np.testing.assert_array_equal(second.numpy(), ref.feed["second"][0])
+    np.testing.assert_array_equal(label.numpy(), ref.label)
+    assert rgb.shape == (3, 64, 96) and second.shape == (1, 64, 96) and label.dtype.is_signed
+
+
+def test_cache_hits_and_keys_follow_the_options(frames, meta, tmp_path):
+    ds = SegmentationDataset(frames, meta, cache_dir=tmp_path)
+    first = [t.numpy() for t in ds[1]]
+    files = list(ds.cache_dir.glob("*.npz"))
+    assert len(files) == 1
+    again = SegmentationDataset(frames, meta, cache_dir=tmp_path)
+    assert again.cache_dir == ds.cache_dir
+    for a, b in zip(first, again[1]):
+        np.testing.assert_array_equal(a, b.numpy())
+    other = SegmentationDataset(frames, meta, cache_dir=tmp_path,
+                                options=kernels.DTOptions(delta=20.0))
+    assert other.cache_dir != ds.cache_dir
+    # delta shifts T-Disp: the cached sample of the other key is really different
+    assert not np.array_equal(other[1][1].numpy(), first[1])
+
+
+def test_flip_mirrors_all_three_and_crop_keeps_values(frames, meta):
+    base = SegmentationDataset(frames, meta)
+    rgb0, sec0, lab0 = (t.numpy() for t in base[0])
+    flips = SegmentationDataset(frames, meta, augment=Augment(crop=0.0, flip=True))
+    seen = set()
+    for epoch in range(8):
+        flips.set_epoch(epoch)
+        rgb, sec, lab = (t.numpy() for t in flips[0])
+        mirrored = np.array_equal(lab, lab0[:, ::-1])
+        seen.add(mirrored)
+        ref = (rgb0[..., ::-1], sec0[..., ::-1], lab0[:, ::-1]) if mirrored else (rgb0, sec0, lab0)
+        for a, b in zip((rgb, sec, lab), ref):
+            np.testing.assert_array_equal(a, b)
+    assert seen == {True, False}
+    crops = SegmentationDataset(frames, meta, augment=Augment(crop=0.2, flip=False))
+    crops.set_epoch(3)
+    rgb, sec, lab = (t.numpy() for t in crops[0])
+    assert lab.shape == lab0.shape and sec.shape == sec0.shape
+    assert set(np.unique(lab)) <= set(np.unique(lab0))          # nearest: no blended ids
+    assert set(np.unique(sec)) <= set(np.unique(sec0))          # second modality unchanged
+    crops.set_epoch(3)
+    np.testing.assert_array_equal(crops[0][2].numpy(), lab)     # seeded by (seed, epoch, i)
+
+
+def test_seeded_split_is_reproducible_and_disjoint():
+    names = [f"f{i}" for i in range(20)]
+    train, val = split_indices(names, val_fraction=0.25, seed=3)
+    assert len(val) == 5 and not set(train) & set(val) and len(train) + len(val) == 20
+    assert split_indices(names, val_fraction=0.25, seed=3) == (train, val)
+    assert split_indices(names, val_fraction=0.25, seed=4) != (train, val)
+
+
+def test_list_files(tmp_path):
+    names = [f"f{i}" for i in range(6)]
+    (tmp_path / "val.txt").write_text("# held out\nrgb/f1.png\nf4\n\n")
+    val_list = read_name_list(tmp_path / "val.txt")
+    assert val_list == ["f1", "f4"]
+    assert split_indices(names, val_list=val_list) == ([0, 2, 3, 5], [1, 4])
+    with pytest.raises(InputError, match="not in the dataset"):
+        split_indices(names, val_list=["nope"])
+    with pytest.raises(InputError, match="both the train and the val list"):
+        split_indices(names, train_list=["f1", "f2"], val_list=["f1"])

@@ -1,0 +1,99 @@
+"""The training loop: run folder, resume, validation = edge-eval, DDP = doubled batch."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+import yaml
+
+from edge.evaluation import EvalConfig, evaluate
+from edge.models import read_checkpoint
+from edge.training import train
+from tests.helpers.training_data import TINY_TRAIN_MODEL, write_tiny_dataset
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("train_data")
+    return write_tiny_dataset(root / "train", 6, 11), write_tiny_dataset(root / "val", 3, 500)
+
+
+def _weights(path):
+    return read_checkpoint(path)["model"]
+
+
+def _max_rel_diff(a, b):
+    worst = 0.0
+    for k, v in a.items():
+        if v.is_floating_point():
+            scale = max(float(v.abs().max()), 1e-6)
+            worst = max(worst, float((v - b[k]).abs().max()) / scale)
+    return worst
+
+
+def test_run_folder_resume_and_validation(data, tmp_path):
+    train_dir, val_dir = data
+    over = {**TINY_TRAIN_MODEL, "batch_size": 3, "cache_dir": str(tmp_path / "cache"),
+            "epochs": 1}
+    run = tmp_path / "run"
+    first = train("E", train_dir, val_data=val_dir, out_dir=run, overrides=over,
+                  device="cpu", progress=False)
+    assert {p.name for p in run.iterdir()} >= {"config.yaml", "log.jsonl", "last.pt"}
+    resolved = yaml.safe_load((run / "config.yaml").read_text())
+    assert resolved["model"]["depth"] == 18 and resolved["train"]["epochs"] == 1
+    assert resolved["train"]["lr"] == 0.01 and resolved["data"]["val_frames"] == 3
+    records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in records] == [1] and records[0]["best"]
+    assert len(first.step_losses) == 2                           # 6 frames / batch 3
+
+    # validation inside training = edge-eval of the saved checkpoint
+    assert first.best is not None
+    best = read_checkpoint(first.best)
+    evaluated = evaluate(first.best, val_dir, config=EvalConfig(batch=1)).metrics
+    for key in ("miou", "mfscore", "map"):
+        assert evaluated[key] == pytest.approx(best["metrics"][key], abs=0.01)
+
+    # resuming to epoch 2 = training 2 epochs straight
+    resumed = train(None, train_dir, val_data=val_dir, out_dir=run, resume=run / "last.pt",
+                    overrides={"epochs": 2}, device="cpu", progress=False)
+    assert [r["epoch"] for r in resumed.history] == [1, 2]
+    assert resumed.history[-1]["lr"] == pytest.approx(0.01 * 0.95)   # ExponentialLR
+    ckpt = read_checkpoint(run / "last.pt")
+    assert ckpt["epoch"] == 2 and ckpt["scheduler"]["last_epoch"] == 2
+    straight = train("E", train_dir, val_data=val_dir, out_dir=tmp_path / "straight",
+                     overrides={**over, "epochs": 2}, device="cpu", progress=False)
+    assert resumed.step_losses == pytest.approx(straight.step_losses[2:], rel=1e-5)
+    assert _max_rel_diff(_weights(run / "last.pt"), _weights(straight.last)) < 1e-4
+
+
+@pytest.mark.slow
+def test_ddp_two_gloo_processes_match_one_process_with_doubled_batch(tmp_path):
+    data = write_tiny_dataset(tmp_path / "ddp_data", 12, 21)
+    common = {**TINY_TRAIN_MODEL, "freeze_bn": True, "crop": 0.0, "flip": False,
+              "shuffle": False, "steps_per_epoch": 3, "epochs": 1, "log_every": 1,
+              "cache_dir": str(tmp_path / "cache")}
+    one = train("E", data, out_dir=tmp_path / "one", overrides={**common, "batch_size": 4},
+                device="cpu", progress=False)
+    sets = [arg for k, v in {**common, "batch_size": 2}.items()
+            for arg in ("--set", f"{k}={v}")]
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+           "-m", "edge.cli.train", "--setup", "E", "--data", str(data), "--device", "cpu",
+           "--out", str(tmp_path / "two"), "--no-progress", *sets]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    records = [json.loads(line) for line in (tmp_path / "two" / "log.jsonl").read_text()
+               .splitlines()]
+    two = [r["loss"] for r in records if r["event"] == "step"]
+    assert len(two) == len(one.step_losses) == 3
+    assert two == pytest.approx(one.step_losses, rel=1e-4)
+    assert yaml.safe_load((tmp_path / "two" / "config.yaml").read_text())["world_size"] == 2
+    assert _max_rel_diff(_weights(tmp_path / "two" / "last.pt"), _weights(one.last)) < 1e-4
+    # the steps really moved the weights (so equal weights are not trivially equal)
+    torch.manual_seed(0)
+    assert one.step_losses[0] != one.step_losses[-1]
