@@ -1,0 +1,78 @@
+"""Options of an evaluation run: the frozen :class:`EvalConfig` (``edge-eval --set``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from edge.config import apply_overrides
+from edge.errors import ConfigError
+
+__all__ = ["RESOLUTIONS", "EvalConfig", "load_eval_config"]
+
+RESOLUTIONS = ("auto", "network", "source")
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """How a model is evaluated on a labelled set.
+
+    Attributes:
+        batch: frames per inference call (an ONNX model with a static batch
+            dimension uses its own; the last batch is padded).
+        threads: intra-op threads of torch / ONNX Runtime (0 = library default).
+        device: torch device for checkpoints: ``auto``, ``cpu``, ``cuda``, ``cuda:1``.
+        providers: ONNX Runtime execution providers, in order (empty = the
+            runtime's preference, TensorRT > CUDA > CPU).
+        bins: probability levels of the AP histograms (thresholds k / bins).
+        resolution: where pixels are compared: ``network`` (labels resized to
+            the network input with nearest neighbour, the paper's protocol on
+            GMRP), ``source`` (probabilities upsampled bilinearly to the
+            label's resolution; the KITTI protocol) or ``auto`` (source for
+            KITTI, network otherwise).
+        overlays: number of frames drawn as overlay PNGs (0 = none).
+        kitti_bev: on KITTI, also evaluate in bird's-eye view.
+        delta: the disparity transformation's pinned delta, pixels (use the
+            training run's value).
+        roll: fixed-rig roll, radians (None = fitted per frame).
+        second_modality: the modality the data is expected to feed; empty =
+            the model's. A value that differs from the model's is an error
+            (a guard for scripts that evaluate several models).
+        limit: evaluate only the first N frames (0 = all).
+        frame_list: file naming the frames to evaluate, one per line (a split file).
+    """
+
+    batch: int = 1
+    threads: int = 0
+    device: str = "auto"
+    providers: tuple[str, ...] = ()
+    bins: int = 1000
+    resolution: str = "auto"
+    overlays: int = 4
+    kitti_bev: bool = True
+    delta: float = 30.0
+    roll: float | None = None
+    second_modality: str = ""
+    limit: int = 0
+    frame_list: str = ""
+
+    def __post_init__(self) -> None:
+        if self.batch < 1:
+            raise ConfigError(f"batch: must be >= 1, got {self.batch}")
+        for key in ("threads", "overlays", "limit"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"{key}: must be >= 0, got {getattr(self, key)}")
+        if self.bins < 2:
+            raise ConfigError(f"bins: need at least 2 probability levels, got {self.bins}")
+        if self.resolution not in RESOLUTIONS:
+            raise ConfigError(f"resolution: {self.resolution!r} is not one of "
+                              f"{', '.join(RESOLUTIONS)}")
+        if self.delta < 0:
+            raise ConfigError(f"delta: must be >= 0 pixels, got {self.delta}")
+
+
+def load_eval_config(overrides: Mapping[str, Any] | None = None,
+                     base: EvalConfig | None = None) -> EvalConfig:
+    """EvalConfig defaults (or ``base``) with ``--set`` overrides; unknown keys are named."""
+    return apply_overrides(base or EvalConfig(), overrides, source="--set")

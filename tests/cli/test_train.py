@@ -1,0 +1,80 @@
+"""edge-train: a tiny run through the CLI, and one-line errors with exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from edge.cli.train import main
+from edge.models import build_model, read_checkpoint
+from tests.helpers.training_data import TINY_TRAIN_MODEL, write_tiny_dataset
+
+TINY_SETS = [arg for k, v in TINY_TRAIN_MODEL.items() for arg in ("--set", f"{k}={v}")]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    return write_tiny_dataset(tmp_path_factory.mktemp("cli_train") / "d", 4, 31)
+
+
+def _error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("edge-train: error: ")
+    return err[0]
+
+
+def test_tiny_run_with_a_held_out_fraction(data, tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["--setup", "E", "--data", str(data), "--out", str(out), "--epochs", "1",
+                 "--batch-size", "3", "--device", "cpu", *TINY_SETS,
+                 "--set", "val_fraction=0.25", "--set", f"cache_dir={tmp_path / 'c'}",
+                 "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["epochs"] == 1 and summary["world_size"] == 1
+    assert summary["val"]["miou"] is not None
+    ckpt = read_checkpoint(out / "best.pt")
+    assert ckpt["config"]["depth"] == 18 and ckpt["train_config"]["val_fraction"] == 0.25
+    assert {"optimizer", "scheduler"} <= set(ckpt)
+
+
+def test_missing_data_dir(tmp_path, capsys):
+    assert main(["--setup", "E", "--data", str(tmp_path / "nope"), "--out",
+                 str(tmp_path / "r")]) == 2
+    assert "does not exist" in _error_line(capsys)
+
+
+def test_unknown_set_key(data, tmp_path, capsys):
+    assert main(["--setup", "E", "--data", str(data), "--out", str(tmp_path / "r"),
+                 "--set", "learning_rate=0.1"]) == 2
+    assert "unknown --set key 'learning_rate'" in _error_line(capsys)
+
+
+def test_modality_and_channels_disagree(data, tmp_path, capsys):
+    assert main(["--setup", "E", "--data", str(data), "--out", str(tmp_path / "r"),
+                 "--set", "second_modality=normal", "--set", "second_channels=1"]) == 2
+    assert "second_channels" in _error_line(capsys)
+
+
+def test_init_checkpoint_of_another_modality(data, tmp_path, capsys):
+    path = tmp_path / "normal.pth"
+    torch.save(build_model("A", depth=18, second_modality="normal",
+                           second_channels=3).state_dict(), path)
+    assert main(["--setup", "E", "--data", str(data), "--out", str(tmp_path / "r"),
+                 *TINY_SETS, "--init-checkpoint", str(path)]) == 2
+    assert "channel(s)" in _error_line(capsys)
+
+
+def test_conflicting_and_unavailable_options(data, tmp_path, capsys):
+    assert main(["--data", str(data), "--out", str(tmp_path / "r"), "--resume",
+                 str(tmp_path / "last.pt"), "--init-checkpoint", str(tmp_path / "x.pth")]) == 2
+    assert "--resume" in _error_line(capsys)
+    assert main(["--data", str(data), "--out", str(tmp_path / "r")]) == 2
+    assert "name a setup" in _error_line(capsys)
+    if not torch.cuda.is_available():
+        assert main(["--setup", "E", "--data", str(data), "--out", str(tmp_path / "r"),
+                     "--device", "cuda"]) == 2
+        assert "CUDA is not available" in _error_line(capsys)
