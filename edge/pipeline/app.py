@@ -34,7 +34,7 @@ __all__ = ["SOURCE_KINDS", "SourceSpec", "execute", "make_source", "pipeline_con
 log = logging.getLogger("edge.pipeline")
 
 SOURCE_KINDS = ("camera", "video", "images", "demo")
-_TOP_KEYS = ("disparity", "roll", "threads", "probabilities")
+_TOP_KEYS = ("disparity", "roll", "threads", "geometry_threads", "probabilities")
 
 
 @dataclasses.dataclass(frozen=True)

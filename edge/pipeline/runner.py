@@ -79,6 +79,8 @@ class RunOptions:
         reopen_after: reopen the source after this many read failures in a row.
         max_corrupt: stop (InputError) after this many unusable frames in a row.
         fps_interval: seconds between live FPS lines.
+        stop_grace: after a stop, seconds to wait for a capture stuck inside
+            the driver (a blocking read) before closing the outputs without it.
     """
 
     out_dir: Path | None = None
@@ -96,6 +98,7 @@ class RunOptions:
     reopen_after: int = 3
     max_corrupt: int = 100
     fps_interval: float = 5.0
+    stop_grace: float = 10.0
 
     def __post_init__(self) -> None:
         if self.drop not in DROP_POLICIES:
@@ -215,6 +218,8 @@ class _Run:
                                   precompile_s=pipeline.precompile_s)
         self.error: BaseException | None = None
         self.stopped_by: str | None = None
+        self.stop_at: float | None = None
+        self.capture_thread: threading.Thread | None = None
         self.last_good = time.monotonic()
         self.consecutive_bad = 0
         self.confusion = np.zeros((3, 3), np.int64)
@@ -255,14 +260,33 @@ class _Run:
             try:
                 return q.get(timeout=0.1)
             except queue.Empty:
-                if self.error is not None and self.abort.is_set():
+                if self.abort.is_set() and (self.error is not None or index < 2):
+                    return _END             # aborting: the producer may never send it
+                capture = self.capture_thread
+                if (index == 2 and self.stop_at is not None and capture is not None
+                        and capture.is_alive()
+                        and time.monotonic() - self.stop_at > self.options.stop_grace):
+                    # the capture is stuck inside the driver (a blocking read): finish without it
+                    log.warning("%s did not return within %.0f s of the stop; closing the "
+                                "outputs without it", self.source.description,
+                                self.options.stop_grace)
+                    self.abort.set()
                     return _END
+
+    def request_stop(self, reason: str | None = None) -> None:
+        """Stop capturing (first reason wins); the frames in flight are finished."""
+        with self.lock:
+            if reason is not None and self.stopped_by is None:
+                self.stopped_by = reason
+            if self.stop_at is None:
+                self.stop_at = time.monotonic()
+        self.stop.set()
 
     def fail(self, exc: BaseException) -> None:
         with self.lock:
             if self.error is None:
                 self.error = exc
-        self.stop.set()
+        self.request_stop()
         self.abort.set()
 
     def backoff(self, attempt: int) -> float:
@@ -311,7 +335,7 @@ class _Run:
         try:
             while not self.stop.is_set():
                 if opts.frames is not None and seq >= opts.frames:
-                    self.stopped_by = self.stopped_by or "frames"
+                    self.request_stop("frames")
                     break
                 t0 = time.perf_counter()
                 try:
@@ -369,6 +393,7 @@ class _Run:
     # ------------------------------------------------------------------ processing stages
     def geometry(self) -> None:
         try:
+            self.pipeline.configure_geometry_thread()
             while (item := self.get(0)) is not _END:
                 if self.abort.is_set():
                     continue
@@ -558,8 +583,7 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
                 else:
                     log.warning("%s: stopping; finishing the frames in flight and flushing "
                                 "the outputs (again to drop them)", name)
-                    state.stopped_by = state.stopped_by or name
-                state.stop.set()
+                state.request_stop(name)
 
             for sig in (signal.SIGINT, signal.SIGTERM):
                 previous[sig] = signal.signal(sig, on_signal)
@@ -574,6 +598,8 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
         for name, target in (("capture", state.capture), ("geometry", state.geometry),
                              ("inference", state.inference)):
             t = threading.Thread(target=target, name=f"edge-{name}", daemon=True)
+            if name == "capture":
+                state.capture_thread = t
             t.start()
             threads.append(t)
 
@@ -584,8 +610,7 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
         window_n = 0
         while True:
             if stop_event is not None and stop_event.is_set() and not state.stop.is_set():
-                state.stopped_by = state.stopped_by or "stop"
-                state.stop.set()
+                state.request_stop("stop")
             item = state.get(2)
             if item is _END:
                 break
@@ -615,11 +640,9 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
             if server is not None:
                 server.publish(ov)
             if display is not None and not display.show(ov):
-                state.stopped_by = state.stopped_by or "window"
-                state.stop.set()
+                state.request_stop("window")
             if on_result is not None and on_result(result, item.frame) is False:
-                state.stopped_by = state.stopped_by or "stop"
-                state.stop.set()
+                state.request_stop("stop")
             t_last = time.perf_counter()
             if t_first is None:
                 t_first = item.t_start
@@ -641,9 +664,9 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
         state.fail(exc)
         raise
     finally:
-        state.stop.set()
+        state.request_stop()
         for t in threads:
-            t.join(timeout=30.0)
+            t.join(timeout=opts.stop_grace if t is state.capture_thread else 60.0)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if progress is not None:
@@ -654,7 +677,8 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
             server.stop()
         if display is not None:
             display.close()
-        source.close()
+        if not threads or not threads[0].is_alive():
+            source.close()              # else the capture thread is stuck inside the driver
         if t_first is not None and t_last is not None:
             summary.wall_s = t_last - t_first
             summary.fps = summary.frames_processed / summary.wall_s if summary.wall_s else 0.0

@@ -151,3 +151,34 @@ def test_stop_event_and_callback_stop_cleanly(pipe):
                   on_result=lambda r, f: seen.append(r.name) or len(seen) < 3)
     assert summary.stopped_by == "stop" and 3 <= summary.frames_processed <= 3 + 6
     assert np.all(np.diff([int(n.rsplit("_", 1)[1]) for n in seen]) > 0)
+
+
+def test_a_capture_stuck_in_the_driver_does_not_block_the_shutdown(pipe, tmp_path):
+    import threading
+
+    release = threading.Event()
+
+    class Hanging(DemoSource):
+        live = True
+
+        def _read(self):
+            if self.reads >= 3:
+                release.wait(30)                  # a driver that never returns
+            return super()._read()
+
+    stop = threading.Event()
+    seen = []
+
+    def after_three(result, frame):
+        seen.append(result.name)
+        if len(seen) == 3:
+            stop.set()                            # like SIGINT while the driver hangs
+
+    try:
+        summary = run(Hanging(height=48, width=64), pipe,
+                      RunOptions(out_dir=tmp_path, stop_grace=0.5, **FAST), stop_event=stop,
+                      on_result=after_three)
+    finally:
+        release.set()
+    assert summary.stopped_by == "stop" and summary.frames_processed == 3
+    assert count_video_frames(tmp_path / "overlay.mp4") == 3
