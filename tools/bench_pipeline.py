@@ -4,7 +4,8 @@ Throughput (default): a 320x480 model is exported with ``export.export_onnx``
 (RTFNet-18 with DFMs, setup E at depth 18, random weights; or ``--model``), and
 the same frames go (a) through ``OrtRunner.infer`` alone (model-only FPS,
 the upper bound) and (b) through the threaded pipeline, SGBM + DT + modality +
-inference + post-processing (pipeline FPS). The frames are rendered stereo
+inference + post-processing (pipeline FPS), in alternating rounds so a shared
+machine's drifting load affects both alike. The frames are rendered stereo
 pairs replayed from memory, so the capture costs what a camera driver does
 (nothing) and the demo renderer does not compete for the cores. The target
 is a ratio >= 0.9 when inference dominates.
@@ -102,29 +103,36 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     for f in frames:
         f.disparity = f.depth = None                 # the pipeline matches the pair
 
-    # (a) model only: the same feed, back to back
+    # (a) model only, the same feed back to back, and (b) the pipeline (stereo matching, DT,
+    # modality, inference, post, overlapped), in alternating rounds so that the load of a
+    # shared machine drifts over both alike
     feed = pipe.prepare(frames[0]).feed
     for _ in range(3):
         pipe.runner.infer(feed)
-    times = []
-    for _ in range(args.frames):
-        t0 = time.perf_counter()
-        pipe.runner.infer(feed)
-        times.append(time.perf_counter() - t0)
-    model_fps = len(times) / sum(times)
-
-    # (b) the pipeline: stereo matching, DT, modality, inference, post, overlapped
     run(ReplaySource(frames, 4), pipe, RunOptions(progress=False, drop="none"))   # warm-up
-    summary = run(ReplaySource(frames, args.frames), pipe,
-                  RunOptions(progress=False, drop="none"))
+    per_round = max(4, args.frames // args.rounds)
+    pipe_frames, pipe_s, times, summaries = 0, 0.0, [], []
+    for _ in range(args.rounds):
+        for _ in range(per_round):
+            t0 = time.perf_counter()
+            pipe.runner.infer(feed)
+            times.append(time.perf_counter() - t0)
+        summary = run(ReplaySource(frames, per_round), pipe,
+                      RunOptions(progress=False, drop="none"))
+        summaries.append(summary)
+        pipe_frames += summary.frames_processed
+        pipe_s += summary.wall_s
+    model_fps = len(times) / sum(times)
+    pipeline_fps = pipe_frames / pipe_s
+    summary = summaries[-1]
     stages = {k: summary.latency_ms[k]["p50"] for k in
               ("disparity", "geometry", "inference", "post", "total")}
     serial_ms = sum(stages[k] for k in ("disparity", "geometry", "inference", "post"))
-    return {"model": str(model), "size": f"{h}x{w}", "frames": args.frames,
-            "threads": args.threads, "model_fps": model_fps,
-            "model_ms": 1e3 * statistics.median(times), "pipeline_fps": summary.fps,
-            "ratio": summary.fps / model_fps, "serial_fps": 1e3 / serial_ms,
-            "stage_p50_ms": stages, "dropped": summary.dropped_total}
+    return {"model": str(model), "size": f"{h}x{w}", "frames": per_round * args.rounds,
+            "rounds": args.rounds, "threads": args.threads, "model_fps": model_fps,
+            "model_ms": 1e3 * statistics.median(times), "pipeline_fps": pipeline_fps,
+            "ratio": pipeline_fps / model_fps, "serial_fps": 1e3 / serial_ms,
+            "stage_p50_ms": stages, "dropped": sum(x.dropped_total for x in summaries)}
 
 
 def soak(args: argparse.Namespace) -> dict[str, Any]:
@@ -157,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--frames", type=int, default=40, help="frames timed (throughput)")
+    p.add_argument("--rounds", type=int, default=4,
+                   help="alternating model-only / pipeline rounds (default 4)")
     p.add_argument("--model", help="ONNX model to use instead of exporting one")
     p.add_argument("--setup", default="E", help="setup to export (default E)")
     p.add_argument("--depth", type=int, default=18, help="encoder depth (default 18)")
@@ -186,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
               f"(target <= 5 %)")
     else:
         s = result["stage_p50_ms"]
-        print(f"model {result['model']} at {result['size']}, {result['frames']} frames, "
+        print(f"model {result['model']} at {result['size']}, {result['frames']} frames in "
+              f"{result['rounds']} alternating rounds, "
               f"ORT threads {result['threads'] or 'default'}")
         print("                      FPS     ms/frame")
         print(f"  model only      {result['model_fps']:8.2f}  {1e3 / result['model_fps']:9.1f}")
