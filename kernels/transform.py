@@ -9,7 +9,8 @@ The project's reading of the algorithm, stage by stage:
 1. **v-disparity.** ``hist[v, b]`` counts the valid pixels of row ``v``
    whose disparity falls in bin ``b = floor(d / bin_width)``; valid means
    finite, > 0 and < ``max_disparity`` (larger values are transformed but
-   never fitted).
+   never fitted). Like the refits it visits every ``fit_stride``-th row and
+   column.
 2. **Road line by Hough voting** (``d = c0 + c1 v`` in the v-disparity
    image). Cells with at least ``min_cell_count`` pixels vote, with their
    count, for every slope of a geometric grid of ``n_slopes`` slopes in
@@ -67,7 +68,8 @@ The project's reading of the algorithm, stage by stage:
 
 Degraded inputs never raise: too few valid pixels, no road line, a
 singular fit, a flat model (``a1 < min_slope / 2``), an implausible roll
-(> ``max_abs_roll``) or a residual std above ``max_residual_std`` give
+(> ``max_abs_roll``), a residual std above ``max_residual_std`` or a fit
+holding under ``min_road_fraction`` of the valid pixels give
 ``status = "degraded: <reason>"``. When no model
 can be fitted the DT falls back to the constant model ``f = mean valid
 disparity`` (``coeffs = (mean, 0)``), so T-Disp stays defined.
@@ -117,9 +119,9 @@ class DTOptions:
         roll_strips: vertical strips for the coarse roll (stage 3); 1 turns
             it off (the band then follows the v-disparity line).
         refine_iterations: maximum number of refits on inliers.
-        fit_stride: the coarse fit and the refits visit every fit_stride-th
-            row and column; one last fit on all pixels follows (1 = all
-            pixels throughout).
+        fit_stride: the v-disparity, the strip votes, the coarse fit and the
+            refits visit every fit_stride-th row and column; one last fit on
+            all pixels follows (1 = all pixels throughout).
         start_sigma: inlier window of the first refit, in sigmas.
         sigma_step: the window shrinks by this many sigmas per refit.
         inlier_sigma: final (smallest) inlier window, in sigmas.
@@ -133,6 +135,8 @@ class DTOptions:
         max_residual_std: a road residual std above this degrades the result,
             pixels (the default, half of ``max_inlier_tolerance``, means the
             inlier window saturated: no clean plane in view).
+        min_road_fraction: fewer final inliers than this fraction of the
+            valid pixels degrade the result (little or no road in view).
     """
 
     delta: float = 30.0
@@ -158,6 +162,7 @@ class DTOptions:
     min_pixels: int = 64
     max_abs_roll: float = math.radians(20.0)
     max_residual_std: float = 2.0
+    min_road_fraction: float = 0.1
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -175,8 +180,8 @@ class DTOptions:
                 object.__setattr__(self, f.name, float(value))
         positive = ("epsilon", "max_disparity", "bin_width", "min_slope", "line_tolerance",
                     "inlier_sigma", "mask_sigma", "min_inlier_tolerance", "convergence",
-                    "max_abs_roll", "max_residual_std", "n_slopes", "coarse_step",
-                    "min_cell_count", "min_pixels", "fit_stride", "roll_strips")
+                    "max_abs_roll", "max_residual_std", "min_road_fraction", "n_slopes",
+                    "coarse_step", "min_cell_count", "min_pixels", "fit_stride", "roll_strips")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"DTOptions.{name}={getattr(self, name)!r} must be > 0")
@@ -274,12 +279,17 @@ class DTResult:
 
 
 @njit(cache=True)
-def _vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float) -> np.ndarray:
-    """(H, n_bins) int32 v-disparity histogram of valid disparities below max_d."""
+def _vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float,
+                stride: int) -> np.ndarray:
+    """(H, n_bins) int32 v-disparity of valid disparities below max_d.
+
+    Only every ``stride``-th row and column (from 0) is counted; the other
+    rows stay 0, so row indices remain image rows.
+    """
     h, w = disp.shape
     hist = np.zeros((h, n_bins), np.int32)
-    for v in range(h):
-        for u in range(w):
+    for v in range(0, h, stride):
+        for u in range(0, w, stride):
             d = np.float64(disp[v, u])
             if d > 0.0 and d < max_d:
                 b = int(d * inv_bin)
@@ -521,8 +531,9 @@ class _CpuBackend:
         return disp
 
     @staticmethod
-    def vdisparity(handle: np.ndarray, inv_bin: float, n_bins: int, max_d: float) -> np.ndarray:
-        return _vdisparity(handle, inv_bin, n_bins, max_d)
+    def vdisparity(handle: np.ndarray, inv_bin: float, n_bins: int, max_d: float,
+                   stride: int) -> np.ndarray:
+        return _vdisparity(handle, inv_bin, n_bins, max_d, stride)
 
     @staticmethod
     def road_sums(handle: np.ndarray, q0: float, pu: float, pv: float, tol: float,
@@ -687,8 +698,9 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     h, w = shape
     u0, v0 = (w - 1) / 2.0, (h - 1) / 2.0
     max_d = opts.max_disparity
-    hist = backend.vdisparity(handle, 1.0 / opts.bin_width, opts.n_bins, max_d)
-    n_fit = int(hist.sum(dtype=np.int64))
+    stride = opts.fit_stride
+    hist = backend.vdisparity(handle, 1.0 / opts.bin_width, opts.n_bins, max_d, stride)
+    n_fit = int(hist.sum(dtype=np.int64)) * stride * stride      # valid pixels, estimated
 
     def window(k: float, sigma: float) -> tuple[float, float]:
         """Inlier window of k sigmas (clipped) and the noise std it keeps, in sigmas."""
@@ -715,7 +727,7 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
 
     if n_fit < opts.min_pixels:
         what = "no valid disparity" if n_fit == 0 else (
-            f"only {n_fit} valid disparities (min_pixels={opts.min_pixels})")
+            f"only ~{n_fit} valid disparities (min_pixels={opts.min_pixels})")
         return fallback(what)
     line = _hough_line(hist, opts)
     if line is None:
@@ -724,7 +736,6 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     # coarse road: a band around a plane with the line's slope; its u-gradient from the
     # given roll, else from the strips (0 when they do not agree: the v-disparity line)
     q0, pu, pv = c0 + c1 * v0, 0.0, c1
-    stride = opts.fit_stride
     if roll is not None:
         pu = -c1 * math.tan(roll)
         q0 = c0 + c1 * v0                       # the line passes through the image centre
@@ -777,15 +788,21 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     elif sigma > opts.max_residual_std:
         status = (f"degraded: road residual std {sigma:.2f} px exceeds max_residual_std "
                   f"{opts.max_residual_std:g} px; no clean ground plane")
+    elif n_in < opts.min_road_fraction * n_fit:
+        status = (f"degraded: the road fit holds {100.0 * n_in / n_fit:.1f} % of the valid "
+                  f"pixels (min_road_fraction {opts.min_road_fraction:g}); little road in view")
     return finish(q0, pu, pv, theta, a1, sigma, n_in, status, line, iterations)
 
 
-def v_disparity(disparity: np.ndarray, options: DTOptions | None = None) -> np.ndarray:
+def v_disparity(disparity: np.ndarray, options: DTOptions | None = None, *,
+                stride: int = 1) -> np.ndarray:
     """The v-disparity histogram of stage 1.
 
     Args:
         disparity: (H, W) float32 disparity, pixels (0/NaN/inf/negative invalid).
         options: bin width and range (``DTOptions`` defaults when None).
+        stride: count every stride-th row and column (the DT uses
+            ``options.fit_stride``); 1 counts every pixel.
 
     Returns:
         (H, n_bins) int32; ``[v, b]`` counts row-v pixels with
@@ -793,4 +810,6 @@ def v_disparity(disparity: np.ndarray, options: DTOptions | None = None) -> np.n
     """
     disp = _check_disparity(disparity)
     opts = options or DTOptions()
-    return _vdisparity(disp, 1.0 / opts.bin_width, opts.n_bins, opts.max_disparity)
+    if not isinstance(stride, int) or stride < 1:
+        raise ValueError(f"stride={stride!r} must be an int >= 1")
+    return _vdisparity(disp, 1.0 / opts.bin_width, opts.n_bins, opts.max_disparity, stride)

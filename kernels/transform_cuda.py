@@ -48,8 +48,9 @@ def _valid(x: float) -> bool:
 
 
 @cuda.jit
-def _k_vdisparity(disp, inv_bin, n_bins, max_d, hist):  # noqa: ANN001
-    u, v = cuda.grid(2)
+def _k_vdisparity(disp, inv_bin, n_bins, max_d, stride, hist):  # noqa: ANN001
+    j, i = cuda.grid(2)
+    u, v = j * stride, i * stride
     h, w = disp.shape
     if v < h and u < w:
         d = float64(disp[v, u])
@@ -226,11 +227,15 @@ def _to_device(disp: np.ndarray) -> Any:
     return cuda.to_device(np.ascontiguousarray(disp))
 
 
-def vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float) -> np.ndarray:
+def vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float,
+               stride: int) -> np.ndarray:
     """(H, n_bins) int32 v-disparity histogram (see ``transform._vdisparity``)."""
     d = _to_device(disp)
-    hist = cuda.to_device(np.zeros((d.shape[0], n_bins), np.int32))
-    _k_vdisparity[_grid(d.shape), _BLOCK](d, float(inv_bin), int(n_bins), float(max_d), hist)
+    h, w = d.shape
+    hist = cuda.to_device(np.zeros((h, n_bins), np.int32))
+    grid = _grid(((h + stride - 1) // stride, (w + stride - 1) // stride))
+    _k_vdisparity[grid, _BLOCK](d, float(inv_bin), int(n_bins), float(max_d), int(stride),
+                                hist)
     return hist.copy_to_host()
 
 

@@ -80,7 +80,8 @@ def bench_size(height: int, width: int, runs: int, ref_runs: int) -> list[tuple]
     opts = T.DTOptions()
     dt = kernels.transform_disparity(d, device="cpu")
     ref = R.transform_ref(d)
-    hist = T._vdisparity(d, 1.0 / opts.bin_width, opts.n_bins, opts.max_disparity)
+    hist = T._vdisparity(d, 1.0 / opts.bin_width, opts.n_bins, opts.max_disparity,
+                         opts.fit_stride)
     q0 = dt.coeffs[0] + dt.plane[1] * (width - 1) / 2 + dt.plane[2] * (height - 1) / 2
     pu, pv = dt.plane[1], dt.plane[2]
     tol = 1.5 * dt.residual_std
@@ -88,8 +89,10 @@ def bench_size(height: int, width: int, runs: int, ref_runs: int) -> list[tuple]
     p = (intr.fx, intr.fy, intr.cx, intr.cy)
     passes = dt.iterations + 1
     rows = [
-        ("v-disparity", lambda: T._vdisparity(d, 1.0, opts.n_bins, opts.max_disparity),
-         lambda: R.vdisparity_ref(d, opts), 1),
+        ("v-disparity, stride 2", lambda: T._vdisparity(d, 1.0, opts.n_bins, 256.0, 2),
+         lambda: R.vdisparity_ref(d, opts, 2), 1),
+        ("strip votes, stride 2", lambda: T._strip_votes(d, pv, 1.0, opts.n_bins, 256.0, 4, 2),
+         lambda: R.strip_votes_ref(d, pv, opts, 4, 2), 1),
         ("Hough road line", lambda: T._hough_line(hist, opts), lambda: R.hough_line_ref(hist, opts),
          1),
         ("road sums, stride 2", lambda: T._road_sums(d, q0, pu, pv, tol, 256.0, 2),

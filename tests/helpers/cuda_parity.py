@@ -27,9 +27,11 @@ def main() -> int:
     d[3, 4], d[7, 9], d[10, 2] = np.nan, np.inf, -2.0
     opts = kernels.DTOptions(refine_iterations=2)
     out: dict[str, object] = {"cuda_available": kernels.cuda_available()}
-    hist_c = cpu._vdisparity(d, 1.0, opts.n_bins, opts.max_disparity)
-    hist_g = gpu.vdisparity(d, 1.0, opts.n_bins, opts.max_disparity)
-    out["hist_equal"] = bool(np.array_equal(hist_c, hist_g))
+    hist_c = cpu._vdisparity(d, 1.0, opts.n_bins, opts.max_disparity, 1)
+    hist_g = gpu.vdisparity(d, 1.0, opts.n_bins, opts.max_disparity, 1)
+    out["hist_equal"] = bool(np.array_equal(hist_c, hist_g)) and bool(np.array_equal(
+        cpu._vdisparity(d, 1.0, opts.n_bins, opts.max_disparity, 2),
+        gpu.vdisparity(d, 1.0, opts.n_bins, opts.max_disparity, 2)))
     out["hist_count"] = int(hist_g.sum())
     for stride in (1, 2):
         args = (8.0, 0.01, 0.3, 2.5, opts.max_disparity, stride)

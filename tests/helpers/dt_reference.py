@@ -54,13 +54,19 @@ def _valid(d: np.ndarray) -> np.ndarray:
         return np.isfinite(d) & (d > 0)
 
 
-def vdisparity_ref(d: np.ndarray, opts: DTOptions) -> np.ndarray:
-    """(H, n_bins) int32 histogram of floor(d / bin_width) per row (valid, d < max)."""
-    h, _ = d.shape
+def vdisparity_ref(d: np.ndarray, opts: DTOptions, stride: int = 1) -> np.ndarray:
+    """(H, n_bins) int32 histogram of floor(d / bin_width) per row (valid, d < max).
+
+    Only every ``stride``-th row and column is counted (other rows stay 0).
+    """
+    h, w = d.shape
     n_bins = opts.n_bins
     d64 = d.astype(np.float64)
     with np.errstate(invalid="ignore"):
         ok = _valid(d) & (d64 < opts.max_disparity)
+    sampled = np.zeros((h, w), bool)
+    sampled[::stride, ::stride] = True
+    ok &= sampled
     rows = np.nonzero(ok)[0]
     bins = np.minimum(np.floor(d64[ok] * (1.0 / opts.bin_width)).astype(np.int64), n_bins - 1)
     hist = np.bincount(rows * n_bins + bins, minlength=h * n_bins)
@@ -267,8 +273,8 @@ def transform_ref(d: np.ndarray, opts: DTOptions | None = None,
         return result(mean, 0.0, 0.0, roll if roll is not None else 0.0, 0.0, math.nan, 0,
                       f"degraded: {reason}", line, 0)
 
-    hist = vdisparity_ref(d, opts)
-    if hist.sum() < opts.min_pixels:
+    hist = vdisparity_ref(d, opts, opts.fit_stride)
+    if hist.sum() * opts.fit_stride**2 < opts.min_pixels:
         return fallback("too few valid disparities")
     line = hough_line_ref(hist, opts)
     if line is None:
@@ -327,6 +333,8 @@ def transform_ref(d: np.ndarray, opts: DTOptions | None = None,
         status = "degraded: implausible roll"
     elif sigma > opts.max_residual_std:
         status = "degraded: large residual"
+    elif n_in < opts.min_road_fraction * hist.sum() * opts.fit_stride**2:
+        status = "degraded: little road"
     return result(q0, pu, pv, theta, a1, sigma, n_in, status, line, it_done)
 
 

@@ -34,10 +34,14 @@ def gmrp() -> list:
 def test_v_disparity_equals_reference(scenes):
     opts = kernels.DTOptions(bin_width=0.5, max_disparity=40.0)
     for frame in scenes:
-        got = kernels.transform.v_disparity(frame.disparity, opts)
-        want = ref.vdisparity_ref(frame.disparity, opts)
-        assert got.dtype == np.int32 and got.shape == (frame.disparity.shape[0], 80)
-        np.testing.assert_array_equal(got, want)
+        for stride in (1, 2, 3):
+            got = kernels.v_disparity(frame.disparity, opts, stride=stride)
+            want = ref.vdisparity_ref(frame.disparity, opts, stride)
+            assert got.dtype == np.int32 and got.shape == (frame.disparity.shape[0], 80)
+            np.testing.assert_array_equal(got, want)
+    full = kernels.v_disparity(scenes[0].disparity)
+    d = scenes[0].disparity
+    assert full.sum() == np.count_nonzero((d > 0) & (d < 256))
 
 
 @pytest.mark.parametrize("fixed_roll", [False, True])
