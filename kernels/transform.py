@@ -78,6 +78,7 @@ disparity`` (``coeffs = (mean, 0)``), so T-Disp stays defined.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -209,12 +210,19 @@ class DTOptions:
         return int(self.line_tolerance / self.bin_width + 0.5)
 
     def slope_grid(self) -> np.ndarray:
-        """(n_slopes,) float64 geometric grid of road-line slopes, pixels per row."""
-        return np.geomspace(self.min_slope, self.max_slope, self.n_slopes)
+        """(n_slopes,) float64 geometric grid of road-line slopes, pixels per row (read-only)."""
+        return _slope_grid(self.min_slope, self.max_slope, self.n_slopes)
 
     def replace(self, **changes: Any) -> DTOptions:
         """A copy with some fields changed (unknown names raise TypeError)."""
         return dataclasses.replace(self, **changes)
+
+
+@functools.lru_cache(maxsize=8)
+def _slope_grid(low: float, high: float, n: int) -> np.ndarray:
+    grid = np.geomspace(low, high, n)
+    grid.flags.writeable = False
+    return grid
 
 
 @dataclass(frozen=True)
@@ -328,6 +336,16 @@ def _hough_scores(cell_v: np.ndarray, cell_b: np.ndarray, cell_w: np.ndarray,
                 best_s[i] = score
                 best_e[i] = e
     return best_e, best_s
+
+
+@njit(cache=True)
+def _count(hist: np.ndarray) -> int:
+    """Total of an int32 histogram (int64)."""
+    total = 0
+    for v in range(hist.shape[0]):
+        for b in range(hist.shape[1]):
+            total += hist[v, b]
+    return total
 
 
 @njit(cache=True)
@@ -700,7 +718,7 @@ def _run(backend: Any, handle: Any, shape: tuple[int, int], opts: DTOptions,
     max_d = opts.max_disparity
     stride = opts.fit_stride
     hist = backend.vdisparity(handle, 1.0 / opts.bin_width, opts.n_bins, max_d, stride)
-    n_fit = int(hist.sum(dtype=np.int64)) * stride * stride      # valid pixels, estimated
+    n_fit = _count(hist) * stride * stride      # valid pixels, estimated from the samples
 
     def window(k: float, sigma: float) -> tuple[float, float]:
         """Inlier window of k sigmas (clipped) and the noise std it keeps, in sigmas."""
