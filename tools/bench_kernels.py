@@ -54,14 +54,22 @@ print(json.dumps({{"first": first, "second": second, "precompile": precompile_s,
 """
 
 
-def _time(fn: Callable[[], object], runs: int) -> tuple[float, float]:
+def _time(fn: Callable[[], object], runs: int) -> tuple[float, float, float]:
+    """Median and minimum wall time and median CPU time of the calling thread, ms.
+
+    The thread CPU time leaves out the time the thread was preempted: for the
+    serial kernels it is the uncontended cost on a loaded machine (the
+    parallel normals also run on other threads, which it does not count).
+    """
     fn()
-    samples = []
+    wall, cpu = [], []
     for _ in range(runs):
+        c = time.thread_time()
         t = time.perf_counter()
         fn()
-        samples.append(time.perf_counter() - t)
-    return statistics.median(samples) * 1e3, min(samples) * 1e3
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.thread_time() - c)
+    return statistics.median(wall) * 1e3, min(wall) * 1e3, statistics.median(cpu) * 1e3
 
 
 def _frame(height: int, width: int) -> tuple[np.ndarray, object]:
@@ -112,10 +120,10 @@ def bench_size(height: int, width: int, runs: int, ref_runs: int) -> list[tuple]
     ]
     out = []
     for name, fast, slow, count in rows:
-        med, low = _time(fast, runs)
+        med, low, cpu = _time(fast, runs)
         ref_med = _time(slow, ref_runs)[0] if slow is not None else math.nan
-        out.append((name, count, med, low, ref_med))
-    out.append(("(DT check)", dt.iterations, abs(dt.roll - ref.roll), 0.0,
+        out.append((name, count, med, low, cpu, ref_med))
+    out.append(("(DT check)", dt.iterations, abs(dt.roll - ref.roll), 0.0, 0.0,
                 float(np.abs(dt.tdisp - ref.tdisp).max())))
     return out
 
@@ -196,13 +204,15 @@ def main(argv: list[str] | None = None) -> int:
     for h, w in sizes:
         rows = bench_size(h, w, args.runs, args.ref_runs)
         print(f"\n### {h}x{w}: numba ({numba.threading_layer()}) vs numpy reference, ms\n")
-        print("| stage | calls/frame | numba median | numba min | numpy | speed-up |")
-        print("|---|---:|---:|---:|---:|---:|")
-        for name, count, med, low, ref in rows[:-1]:
+        print("| stage | calls/frame | numba median | numba min | numba CPU median | numpy "
+              "median | speed-up (medians) |")
+        print("|---|---:|---:|---:|---:|---:|---:|")
+        for name, count, med, low, cpu, ref in rows[:-1]:
             speed = f"{ref / med:.1f}x" if math.isfinite(ref) else "-"
             ref_s = f"{ref:.2f}" if math.isfinite(ref) else "-"
-            print(f"| {name} | {count} | {med:.3f} | {low:.3f} | {ref_s} | {speed} |")
-        _, iters, droll, _, dtd = rows[-1]
+            print(f"| {name} | {count} | {med:.3f} | {low:.3f} | {cpu:.3f} | {ref_s} | "
+                  f"{speed} |")
+        _, iters, droll, _, _, dtd = rows[-1]
         print(f"\nDT refinements {iters}; |roll - reference| = {droll:.1e} rad, "
               f"max |T-Disp - reference| = {dtd:.1e} px")
         if not args.no_first_call:
