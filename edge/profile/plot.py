@@ -67,6 +67,10 @@ def _draw(ax, panel: Panel) -> None:
                                                        panel.labels)
                 if lab != panel.baseline and t != ta]
         span = max(panel.runtimes) - min(panel.runtimes) or max(abs(ta), 1.0) * 0.1
+        # A setup barely slower or faster than A has a huge |eta|; clip to a few times the
+        # panel's own slope so the lines spread over the data instead of bunching at A.
+        scale = 3.0 * ((max(panel.mious) - min(panel.mious)) or 1.0) / span
+        etas = [min(max(e, -scale), scale) for e in etas]
         x0, x1 = min(panel.runtimes) - 0.1 * span, max(panel.runtimes) + 0.1 * span
         levels = _iso_levels(etas)
         cmap = matplotlib.colormaps["coolwarm"]
@@ -78,7 +82,11 @@ def _draw(ax, panel: Panel) -> None:
         pad = 0.15 * ((max(panel.mious) - min(panel.mious)) or 1.0)
         ax.set_xlim(x0, x1)
         ax.set_ylim(min(panel.mious) - pad, max(panel.mious) + pad)
-        ax.legend(fontsize=7, loc="best", framealpha=0.8)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=3,
+                  frameon=False)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
     ax.set_title(panel.title, fontsize=10)
     ax.set_xlabel("runtime (ms)")
     ax.set_ylabel(panel.miou_label)
@@ -91,7 +99,7 @@ def plot_panels(panels: Sequence[Panel], path: str | os.PathLike[str], *,
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(4.8 * len(panels), 4.2), dpi=100)
+    fig = Figure(figsize=(4.8 * len(panels), 5.0), dpi=100)
     FigureCanvasAgg(fig)  # the Agg canvas: no display, no pyplot state
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     for ax, panel in zip(axes, panels):

@@ -139,7 +139,8 @@ def format_markdown(report: ProfileReport) -> str:
                   "|---|" + "---:|" * len(names)]
         for p in [*parts, "total"]:
             cells = [_f(s.backends["torch"].part_ms.get(p), ".1f") for s in report.setups]
-            lines.append(f"| {p} | " + " | ".join(cells) + " |")
+            label = "total (hooked forward)" if p == "total" else p
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines += ["", "## Where the work goes (GMACs / MB moved per part, torch-eager ops)", "",
                   "| part | " + " | ".join(names) + " |",
                   "|---|" + "---:|" * len(names)]
