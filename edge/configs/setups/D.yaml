@@ -6,3 +6,8 @@ family: rtfnet
 depth: 50
 fusion: dfm
 fusion_points: [5]
+# the same DFM as setup E (see E.yaml), at one fusion point
+dfm_kernel_size: 3
+dfm_groups: 16
+dfm_reduction: 16
+dfm_mixture: 4
