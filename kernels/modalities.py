@@ -154,62 +154,60 @@ def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np
     """(3, H, W) float32 SNE normals (see the module docstring).
 
     Parallel over rows (the one geometry kernel where a second thread pays:
-    ~8 neighbour candidates per pixel). The 3-D points, up to the common
-    factor ``fx B``, are computed once: ``Z = 1 / d``, ``X = (u - cx) / fx Z``,
-    ``Y = (v - cy) / fy Z`` (NaN where invalid).
+    8 neighbour candidates per pixel). The disparity (0 = invalid) and the
+    3-D points up to the common factor ``fx B`` (``Z = 1 / d``,
+    ``X = (u - cx) / fx Z``, ``Y = (v - cy) / fy Z``, NaN = invalid) are
+    first written into arrays with a one-pixel invalid border, so the
+    neighbour loops need no bounds checks.
     """
     h, w = disp.shape
     xr = np.empty(w)
     for u in range(w):
         xr[u] = (u - cx) / fx
-    pts = np.full((3, h, w), np.nan)
+    dp = np.zeros((h + 2, w + 2))
+    px = np.full((h + 2, w + 2), np.nan)
+    py = np.full((h + 2, w + 2), np.nan)
+    pz = np.full((h + 2, w + 2), np.nan)
     for v in prange(h):
         yr = (v - cy) / fy
         for u in range(w):
             d = np.float64(disp[v, u])
             if _valid(d):
                 z = 1.0 / d
-                pts[0, v, u] = xr[u] * z
-                pts[1, v, u] = yr * z
-                pts[2, v, u] = z
+                dp[v + 1, u + 1] = d
+                px[v + 1, u + 1] = xr[u] * z
+                py[v + 1, u + 1] = yr * z
+                pz[v + 1, u + 1] = z
     out = np.zeros((3, h, w), np.float32)
     for v in prange(h):
         yr = (v - cy) / fy
+        r = v + 1
         for u in range(w):
-            d = np.float64(disp[v, u])
-            if not _valid(d):
+            c = u + 1
+            d = dp[r, c]
+            if d == 0.0:
                 continue
-            left = np.float64(disp[v, u - 1]) if u > 0 else 0.0
-            right = np.float64(disp[v, u + 1]) if u + 1 < w else 0.0
-            up = np.float64(disp[v - 1, u]) if v > 0 else 0.0
-            down = np.float64(disp[v + 1, u]) if v + 1 < h else 0.0
-            gx = _grad(d, left, right)
-            gy = _grad(d, up, down)
+            gx = _grad(d, dp[r, c - 1], dp[r, c + 1])
+            gy = _grad(d, dp[r - 1, c], dp[r + 1, c])
             if gx != gx or gy != gy:
                 continue
             nx = fx * gx
             ny = fy * gy
-            x = pts[0, v, u]
-            y = pts[1, v, u]
-            z = pts[2, v, u]
+            x = px[r, c]
+            y = py[r, c]
+            z = pz[r, c]
             # candidate j is (nx, ny, nz_j) / |.| with nz_j = -q_j / dz_j; scaled by dz_j it
             # is sign(dz_j) (nx |dz_j|, ny |dz_j|, -q_j sign(dz_j)) / sqrt(nxy2 dz_j^2 + q_j^2):
             # one square root and one division per neighbour
             sxy = 0.0                         # sum of |dz_j| / norm_j: x and y of the sum
             az = 0.0
             nxy2 = nx * nx + ny * ny
-            for dy in range(-1, 2):
-                vv = v + dy
-                if vv < 0 or vv >= h:
-                    continue
-                for dx in range(-1, 2):
-                    uu = u + dx
-                    if (dx == 0 and dy == 0) or uu < 0 or uu >= w:
+            for rr in range(r - 1, r + 2):
+                for cc in range(c - 1, c + 2):
+                    ddz = pz[rr, cc] - z
+                    if not (ddz != 0.0):      # the pixel itself, invalid pixels, the border
                         continue
-                    ddz = pts[2, vv, uu] - z
-                    if not (ddz != 0.0):      # also skips NaN (invalid neighbour)
-                        continue
-                    q = nx * (pts[0, vv, uu] - x) + ny * (pts[1, vv, uu] - y)
+                    q = nx * (px[rr, cc] - x) + ny * (py[rr, cc] - y)
                     norm = math.sqrt(nxy2 * ddz * ddz + q * q)
                     if norm > 0.0 and norm < np.inf:
                         inv = 1.0 / norm

@@ -463,14 +463,17 @@ def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d
     """
     h, w = disp.shape
     acc = np.zeros((n_strips, n_bins), np.int64)
+    strip = np.empty(w, np.int64)
+    for u in range(w):
+        strip[u] = u * n_strips // w
     for v in range(0, h, stride):
         lift = c1 * (h - 1 - v)
         for u in range(0, w, stride):
             d = np.float64(disp[v, u])
             if d > 0.0 and d < max_d:
-                e = int(math.floor((d + lift) * inv_bin))
+                e = int((d + lift) * inv_bin)        # > 0: truncation is the floor
                 if e < n_bins:
-                    acc[u * n_strips // w, e] += 1
+                    acc[strip[u], e] += 1
     return acc
 
 
