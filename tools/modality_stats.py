@@ -24,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", type=int, default=50, help="synthetic scenes (default 50)")
-    parser.add_argument("--gmrp", default="/work/shared/data/gmrp", help="GMRP sample folder")
+    parser.add_argument("--gmrp", default=None,
+                        help="GMRP sample folder (default: ../shared/data/gmrp or /work/shared)")
     args = parser.parse_args(argv)
 
     import kernels
@@ -32,7 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     from edge.data.synthetic import SceneConfig, render_scene
 
     frames = [render_scene(SceneConfig(), seed, right=False) for seed in range(args.scenes)]
-    frames += list(open_dataset(args.gmrp))
+    from tests.helpers.shared_data import gmrp_dir
+
+    frames += list(open_dataset(args.gmrp or gmrp_dir()))
     sums: dict[str, list[np.ndarray]] = {name: [] for name in kernels.MODALITY_CHANNELS}
     squares: dict[str, list[np.ndarray]] = {name: [] for name in kernels.MODALITY_CHANNELS}
     for frame in frames:

@@ -20,8 +20,9 @@ from edge.data.readers import (
 )
 from edge.data.synthetic import SceneConfig, render_scene, write_dataset
 from edge.errors import InputError
+from tests.helpers.shared_data import gmrp_dir
 
-GMRP_DIR = "/work/shared/data/gmrp"
+GMRP_DIR = str(gmrp_dir())
 
 # lines of a real KITTI road calib file (um_000000.txt); P2/P3 are filled per test
 _CALIB_LINES = {

@@ -13,8 +13,9 @@ import kernels
 from edge.data.readers import open_dataset
 from edge.data.synthetic import SceneConfig, render_scene
 from tests.helpers import dt_reference as ref
+from tests.helpers.shared_data import gmrp_dir
 
-GMRP_DIR = "/work/shared/data/gmrp"
+GMRP_DIR = str(gmrp_dir())
 
 
 @pytest.fixture(scope="module")
