@@ -60,6 +60,8 @@ class TrainConfig:
         roll: fixed-rig roll for the disparity transformation, radians
             (None = fitted per frame).
         log_every: also log a step record every N steps (0 = epochs only).
+        save_last: write ``last.pt`` after every epoch (False: only after the
+            last one; ``best.pt`` is written whenever validation improves).
     """
 
     lr: float = 0.01
@@ -86,6 +88,7 @@ class TrainConfig:
     delta: float = 30.0
     roll: float | None = None
     log_every: int = 0
+    save_last: bool = True
 
     def __post_init__(self) -> None:
         if self.lr <= 0:

@@ -337,7 +337,12 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
                   f"{len(report.loaded)} tensors; not loaded: {report.describe()}",
                   file=sys.stderr)
     if resume_ckpt is not None:
-        model.load_state_dict(resume_ckpt["model"], strict=True)
+        try:
+            model.load_state_dict(resume_ckpt["model"], strict=True)
+        except RuntimeError as exc:
+            first = str(exc).strip().splitlines()[0][:160]
+            raise InputError(f"cannot resume {resume}: the --set model keys change the "
+                             f"network ({first}); resume without them") from None
         init["resume"] = {"path": str(resume), "epoch": int(resume_ckpt["epoch"])}
     meta = model_metadata(model_cfg)
 
@@ -396,8 +401,9 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
     history = [r for r in _read_log(log.path) if r.get("event") == "epoch"
                and r.get("epoch", 0) <= start_epoch] if resume_ckpt is not None else []
     if ctx.main:
-        if resume_ckpt is None and log.path.exists():
-            log.path.unlink()                               # a fresh run in an old folder
+        if resume_ckpt is None:                             # a fresh run in an old folder
+            for stale in (log.path, best_path):
+                stale.unlink(missing_ok=True)
         resolved = {
             "model": config_to_dict(model_cfg), "train": config_to_dict(cfg),
             "data": {"train": str(data), "val": str(val_data) if val_data else None,
@@ -479,9 +485,14 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
             extra = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
                      "train_config": config_to_dict(cfg),
                      "best_miou": _finite(best_miou) if best_miou > -math.inf else None}
-            save_checkpoint(last_path, model, epoch=epoch + 1, metrics=val_metrics, extra=extra)
-            if improved:
-                _publish_copy(last_path, best_path)
+            if cfg.save_last or last_epoch:
+                save_checkpoint(last_path, model, epoch=epoch + 1, metrics=val_metrics,
+                                extra=extra)
+                if improved:
+                    _publish_copy(last_path, best_path)
+            elif improved:
+                save_checkpoint(best_path, model, epoch=epoch + 1, metrics=val_metrics,
+                                extra=extra)
             log.write(record)
             if progress:
                 shown = f", val mIoU {val_metrics['miou']:.2f} %" if val_metrics.get("miou") \

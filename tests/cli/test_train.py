@@ -39,6 +39,10 @@ def test_tiny_run_with_a_held_out_fraction(data, tmp_path, capsys):
     ckpt = read_checkpoint(out / "best.pt")
     assert ckpt["config"]["depth"] == 18 and ckpt["train_config"]["val_fraction"] == 0.25
     assert {"optimizer", "scheduler"} <= set(ckpt)
+    # resuming with a different second modality cannot load the weights
+    assert main(["--resume", str(out / "best.pt"), "--data", str(data), "--set",
+                 "second_modality=normal", "--set", "second_channels=3"]) == 2
+    assert "cannot resume" in _error_line(capsys)
 
 
 def test_missing_data_dir(tmp_path, capsys):
