@@ -31,6 +31,10 @@ _LAZY: dict[str, str] = {
     "calibrate_road": "calibration.road",
     "open_source": "calibration.road",
     "save_road": "calibration.road",
+    "Int8Options": "calibration.int8",
+    "Int8Result": "calibration.int8",
+    "quantize_int8": "calibration.int8",
+    "standard_twin": "calibration.twin",
 }
 
 __all__ = sorted(_LAZY)

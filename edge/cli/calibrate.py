@@ -1,4 +1,4 @@
-"""edge-calibrate: stereo rig (chessboard), road / roll of a fixed rig."""
+"""edge-calibrate: stereo rig (chessboard), road / roll of a fixed rig, INT8 models."""
 
 from __future__ import annotations
 
@@ -15,12 +15,15 @@ EPILOG = """\
 commands:
   stereo   chessboard pairs -> rig.yaml (intrinsics, R, T in metres, rectification)
   road     frames -> the rig's roll (radians) and road model {a0, a1}, written into rig.yaml
+  int8     an exported model -> a static INT8 (QDQ) model, its TensorRT-EP calibration
+           table, and an FP32 / FP16 / INT8 accuracy and latency report
 
 examples:
   edge-calibrate stereo --pairs captures/ --board 9x6 --square 0.025 -o rig.yaml
   edge-calibrate road --source drive.mp4 --rig rig.yaml -o rig.yaml --frames 200 --stride 5
   edge-calibrate road --source data/gmrp --frames 100 -o gmrp_rig.yaml
   edge-calibrate road --demo --frames 50 -o demo_rig.yaml
+  edge-calibrate int8 e.onnx --data data/synth_train --eval-data data/synth_val -o e.int8.onnx
 
 Run 'edge-calibrate COMMAND --help' for a command's options.
 """
@@ -55,6 +58,34 @@ examples:
   edge-calibrate road --source drive.mp4 --rig rig.yaml -o rig.yaml --frames 200 --stride 5
   edge-calibrate road --camera 0 --rig rig.yaml -o rig.yaml --frames 100
   edge-calibrate road --demo --frames 50 --set scene.max_roll=0.03 -o demo_rig.yaml
+"""
+
+INT8_EPILOG = """\
+ONNX Runtime static quantisation in QDQ form: per-channel int8 weights, uint8 activations
+(x86 / VNNI; --activation-type int8 --symmetric-activations for ARM or GPU back ends).
+ORT's calibrator cannot load the dfm custom-op library, so the ranges are collected on the
+model's standard-op twin (each DynamicChannelwiseConv replaced by its standard
+decomposition, same weights and tensor names) and applied to the form asked for: custom
+keeps the dfm nodes (float, between DequantizeLinear and QuantizeLinear), standard is the
+quantised twin. Calibration frames: --frames spread over --data; evaluation frames:
+--eval-data, or the rest of --data.
+
+Float islands (--exclude, comma-separated): node names and the keywords first (the input
+convolutions), last (the convolutions nearest the logits), generators (the DFM kernel
+generators); auto (default) tries none, then first,last, then also generators, and keeps
+the first whose argmax agreement with FP32 on the calibration frames is >= 98 %.
+
+Writes MODEL.int8.onnx, MODEL.int8.calibration.{json,flatbuffers,cache} (the table ONNX
+Runtime's TensorRT execution provider reads with the float model; not a native TensorRT
+calibration cache), MODEL.int8.options.json and MODEL.int8.report.{json,md} (mIoU and ORT
+latency of FP32, FP16 and INT8 on the same frames; FP16 is exported from --checkpoint or
+the checkpoint named in MODEL.json).
+
+examples:
+  edge-calibrate int8 e.onnx --data data/synth_train --eval-data data/synth_val -o e.int8.onnx
+  edge-calibrate int8 e.onnx --data data/gmrp --frames 64 --method percentile --threads 2 \\
+      --checkpoint runs/e/best.pt -o e.int8.onnx
+  edge-calibrate int8 e.onnx --data data/synth --form standard --exclude first,last -o e_std8.onnx
 """
 
 
@@ -101,12 +132,52 @@ def _add_road(sub: Any) -> None:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
+def _add_int8(sub: Any) -> None:
+    from calibration.int8 import ACTIVATION_TYPES, FORMS, METHODS
+
+    p = sub.add_parser("int8", help="quantise an exported model to INT8 and report accuracy",
+                       description="Static INT8 (QDQ) quantisation of an exported model.",
+                       epilog=INT8_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("model", help="FP32 .onnx written by edge-export")
+    p.add_argument("--data", required=True, metavar="DIR", help="calibration dataset folder")
+    p.add_argument("-o", "--output", required=True, help="INT8 model to write (.onnx)")
+    p.add_argument("--eval-data", metavar="DIR",
+                   help="evaluation dataset (default: the frames of --data not calibrated on)")
+    p.add_argument("--frames", type=int, default=32, help="calibration frames (default 32)")
+    p.add_argument("--eval-frames", type=int, default=0,
+                   help="evaluation frames at most (default: all)")
+    p.add_argument("--method", default="minmax", choices=METHODS,
+                   help="calibration method (default minmax)")
+    p.add_argument("--percentile", type=float, default=99.999,
+                   help="percentile of --method percentile (default 99.999)")
+    p.add_argument("--form", choices=FORMS, help="output form (default: the input's)")
+    p.add_argument("--exclude", default="auto", metavar="LIST",
+                   help="float islands: auto (default), none, or a comma list of first, last, "
+                        "generators and node names")
+    p.add_argument("--activation-type", default="uint8", choices=ACTIVATION_TYPES,
+                   help="activation type (default uint8)")
+    p.add_argument("--symmetric-activations", action="store_true",
+                   help="symmetric activation ranges (zero point 0)")
+    p.add_argument("--reduce-range", action="store_true",
+                   help="7-bit weights (CPUs without VNNI)")
+    p.add_argument("--per-tensor", action="store_true",
+                   help="one weight scale per tensor instead of per output channel")
+    p.add_argument("--checkpoint", help="checkpoint of the model, for the FP16 row")
+    p.add_argument("--no-fp16", action="store_true", help="skip the FP16 row")
+    p.add_argument("--threads", type=int, help="ONNX Runtime threads of every session")
+    p.add_argument("--latency-iters", type=int, default=10,
+                   help="round-robin timed runs per model (default 10; 0 = no timing)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="edge-calibrate", description=__doc__, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_stereo(sub)
     _add_road(sub)
+    _add_int8(sub)
     return p
 
 
@@ -170,9 +241,52 @@ def _road(args: argparse.Namespace) -> int:
     return 0
 
 
+def _int8(args: argparse.Namespace) -> int:
+    from calibration.int8 import Int8Options, quantize_int8
+
+    text = args.exclude.strip()
+    exclude = () if text.lower() == "none" else tuple(
+        t.strip() for t in text.split(",") if t.strip())
+    options = Int8Options(
+        method=args.method, frames=args.frames, eval_frames=args.eval_frames, form=args.form,
+        per_channel=not args.per_tensor, activation_type=args.activation_type,
+        symmetric_activations=args.symmetric_activations, reduce_range=args.reduce_range,
+        percentile=args.percentile, exclude=exclude, fp16=not args.no_fp16,
+        threads=args.threads, latency_iters=args.latency_iters)
+    result = quantize_int8(args.model, args.data, args.output, options,
+                           eval_data=args.eval_data, checkpoint=args.checkpoint,
+                           progress=not args.no_progress)
+    if args.json:
+        print(json.dumps({"int8": str(result.path), "form": result.form,
+                          "calibration_table": {k: str(v) for k, v in result.table.items()},
+                          "options": str(result.options_path),
+                          "report": str(result.report_path) if result.report_path else None,
+                          "exclusion": result.exclusion, "agreement": result.agreement,
+                          **({"rows": result.report["rows"]} if result.report else {})},
+                         indent=2))
+        return 0
+    print(f"wrote {result.path} ({result.form} form), {result.table['cache'].name} "
+          f"(+ .json, .flatbuffers) and {result.options_path.name}")
+    print(f"  float islands: {', '.join(result.exclusion) or 'none'}; argmax agreement with "
+          f"FP32 on the calibration frames {100 * result.agreement:.2f} %")
+    if result.markdown_path is None:
+        print("  no evaluation frames left (all of --data calibrated): pass --eval-data for "
+              "the accuracy report")
+        return 0
+    print(f"  report: {result.report_path} and {result.markdown_path.name}")
+    for row in result.report["rows"]:
+        lat = row["latency_ms"]
+        timing = (f", {lat['median']:.1f} ms ({row['speedup']:.2f}x)" if lat else "")
+        miou = "-" if row["miou"] is None else f"{row['miou']:.2f}"
+        print(f"  {row['precision']:>4}: mIoU {miou} %{timing}")
+    if result.report.get("fp16_skipped"):
+        print(f"  fp16 skipped: {result.report['fp16_skipped']}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    commands = {"stereo": _stereo, "road": _road}
+    commands = {"stereo": _stereo, "road": _road, "int8": _int8}
     return run_cli(f"edge-calibrate {args.command}", lambda: commands[args.command](args))
 
 

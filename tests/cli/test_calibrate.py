@@ -104,3 +104,48 @@ def test_user_errors_exit_2_with_one_line(tmp_path, capsys):
         err = _one_line_error(capsys, f"edge-calibrate {args[0]}")
         assert code == 2 and message in err, (args, err)
         assert not out.exists()
+
+
+def test_int8_end_to_end(smoke_model, tmp_path, capsys):
+    out = tmp_path / "smoke.int8.onnx"
+    code = main(["int8", str(smoke_model.onnx), "--data", str(smoke_model.val_dir),
+                 "--frames", "8", "--eval-frames", "6", "--no-fp16", "--latency-iters", "1",
+                 "--exclude", "none", "--threads", "2", "-o", str(out), "--no-progress",
+                 "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["form"] == "custom" and summary["exclusion"] == []
+    assert [r["precision"] for r in summary["rows"]] == ["fp32", "int8"]
+    assert out.is_file() and (tmp_path / "smoke.int8.calibration.cache").is_file()
+    report = json.loads((tmp_path / "smoke.int8.report.json").read_text())
+    assert report["frames"] == 6 and report["calibration_frames"] == 8
+    assert (tmp_path / "smoke.int8.report.md").read_text().startswith("# INT8 report")
+    options = json.loads((tmp_path / "smoke.int8.options.json").read_text())
+    assert options["options"]["method"] == "minmax" and options["form"] == "custom"
+
+
+def test_int8_user_errors_exit_2(smoke_model, tmp_path, capsys):
+    from onnx import TensorProto, helper, save
+
+    graph = helper.make_graph([helper.make_node("Relu", ["x"], ["y"])], "g",
+                              [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 3])],
+                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1, 3])])
+    foreign = tmp_path / "foreign.onnx"
+    save(helper.make_model(graph), str(foreign))
+    empty = tmp_path / "empty"
+    (empty / "rgb").mkdir(parents=True)
+    (empty / "depth_u16").mkdir()
+    model, data = str(smoke_model.onnx), str(smoke_model.val_dir)
+    cases = [
+        ([str(foreign), "--data", data], "inputs 'rgb' and 'second'"),
+        ([model, "--data", str(empty)], "no frames"),
+        ([model, "--data", str(tmp_path / "nowhere")], "does not exist"),
+        ([model, "--data", data, "--exclude", "bogus_node"], "neither a keyword"),
+        ([model, "--data", data, "--frames", "0"], "--frames 0"),
+    ]
+    for args, message in cases:
+        out = tmp_path / "o.int8.onnx"
+        code = main(["int8", *args, "-o", str(out), "--no-progress", "--no-fp16"])
+        err = _one_line_error(capsys, "edge-calibrate int8")
+        assert code == 2 and message in err, (args, err)
+        assert not out.exists()

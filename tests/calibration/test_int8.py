@@ -1,0 +1,191 @@
+"""calibration/int8.py and calibration/twin.py on the smoke-trained DFM setup (``smoke_model``)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper
+
+from calibration.int8 import Int8Options, exclusion_nodes, quantize_int8
+from calibration.twin import DFM_OP, dfm_nodes, standard_twin
+from edge.errors import ConfigError, InputError
+from edge.runtime import OrtRunner, read_model_header
+
+
+@pytest.fixture(scope="module")
+def custom(smoke_model):
+    return onnx.load(str(smoke_model.onnx))
+
+
+@pytest.fixture(scope="module")
+def int8_custom(smoke_model, tmp_path_factory):
+    """The default INT8 job on the smoke model: custom form, report on the held-out scenes."""
+    out = tmp_path_factory.mktemp("int8") / "smoke.int8.onnx"
+    opts = Int8Options(frames=24, threads=2, latency_iters=2)
+    return quantize_int8(smoke_model.onnx, smoke_model.train_dir, out, opts,
+                         eval_data=smoke_model.val_dir, checkpoint=smoke_model.checkpoint)
+
+
+def _feed(runner: OrtRunner, seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {s.name: rng.standard_normal(s.shape).astype(np.float32) for s in runner.inputs}
+
+
+def test_twin_is_standard_and_computes_the_same_logits(custom, smoke_model, tmp_path):
+    twin = standard_twin(custom)
+    assert not dfm_nodes(twin.model) and len(twin.replaced) == len(dfm_nodes(custom)) > 0
+    assert all(o.domain != "dfm" for o in twin.model.opset_import)
+    onnx.checker.check_model(twin.model, full_check=True)
+    kept = {n.name for n in custom.graph.node if n.op_type != DFM_OP}
+    assert kept <= {n.name for n in twin.model.graph.node}       # names carried over
+    path = tmp_path / "twin.onnx"
+    onnx.save(twin.model, str(path))
+    assert not read_model_header(path).uses_dfm_domain
+    ref, got = OrtRunner(smoke_model.onnx), OrtRunner(path)
+    for seed in (0, 1):
+        feed = _feed(ref, seed)
+        a, b = ref.infer(feed)["logits"], got.infer(feed)["logits"]
+        assert np.max(np.abs(a - b)) <= 1e-4 * max(1.0, float(np.max(np.abs(a))))
+
+
+def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
+    model = onnx.load(str(int8_custom.path))
+    ops = [n.op_type for n in model.graph.node]
+    assert ops.count("QuantizeLinear") > 20 and ops.count("DequantizeLinear") > 20
+    dfm = dfm_nodes(model)
+    assert len(dfm) == 5                                  # setup E: all five fusion points
+    producer = {o: n for n in model.graph.node for o in n.output}
+    users: dict[str, list] = {}
+    for n in model.graph.node:
+        for i in n.input:
+            users.setdefault(i, []).append(n)
+    meta = read_model_header(int8_custom.path).metadata
+    info = json.loads(meta["quantization"])
+    float_nodes = set(info["float_nodes"])
+    for node in dfm:                                      # float in, float out
+        x, w = (producer[i] for i in node.input)
+        assert x.op_type == "DequantizeLinear"
+        # the kernels W come from the generator's last conv, kept float (CPU rule), whose
+        # own input is dequantised
+        assert w.op_type == "Conv" and w.name in float_nodes
+        assert producer[w.input[0]].op_type == "DequantizeLinear"
+        # the float output is quantised again (QuantizeLinear) or reshaped first; never
+        # read as an integer tensor
+        consumers = {u.op_type for u in users[node.output[0]]}
+        assert consumers and consumers <= {"QuantizeLinear", "Reshape"}
+    assert meta["precision"] == "int8" and meta["form"] == "custom"
+    assert info["method"] == "minmax" and info["calibrated_on"] == "standard-op twin"
+    assert int8_custom.form == "custom"
+
+
+def test_calibration_table_names_graph_tensors_with_positive_ranges(int8_custom, custom):
+    table = int8_custom.table
+    assert {p.name for p in table.values()} == {
+        "smoke.int8.calibration.json", "smoke.int8.calibration.flatbuffers",
+        "smoke.int8.calibration.cache"}
+    lines = table["cache"].read_text().splitlines()
+    ranges = dict(line.rsplit(" ", 1) for line in lines)
+    values = np.array([float(v) for v in ranges.values()])
+    assert len(ranges) > 100 and np.all(np.isfinite(values)) and np.all(values > 0)
+    fp32_tensors = {i.name for i in custom.graph.input} | {
+        o for n in custom.graph.node for o in n.output}
+    # the table names tensors of the float graph the TensorRT EP runs ...
+    assert set(ranges) <= fp32_tensors
+    assert {"rgb", "second", "logits"} <= set(ranges)
+    # ... and covers what the INT8 graph quantises (except the tensors of its own rewrites:
+    # the DepthToSpace phases and the renamed graph output)
+    int8 = onnx.load(str(int8_custom.path))
+    quantised = {n.input[0] for n in int8.graph.node if n.op_type == "QuantizeLinear"}
+    assert all(t.endswith(("/phases", "_QuantizeLinear_Input"))
+               for t in quantised - set(ranges))
+    assert set(json.loads(table["json"].read_text())) == set(ranges)
+    assert table["flatbuffers"].stat().st_size > 0
+
+
+def test_int8_keeps_the_accuracy_and_reports_all_precisions(int8_custom, smoke_model):
+    report = int8_custom.report
+    rows = {r["precision"]: r for r in report["rows"]}
+    assert set(rows) == {"fp32", "fp16", "int8"}
+    assert rows["fp32"]["miou"] == pytest.approx(smoke_model.onnx_metrics["miou"], abs=1e-6)
+    assert rows["int8"]["miou"] >= rows["fp32"]["miou"] - 1.0
+    assert abs(rows["fp16"]["miou"] - rows["fp32"]["miou"]) < 0.5
+    assert report["frames"] == 48 and report["calibration_frames"] == 24
+    assert all(r["latency_ms"]["runs"] == 2 for r in rows.values())
+    assert rows["int8"]["file_mb"] < rows["fp32"]["file_mb"] / 2
+    saved = json.loads(int8_custom.report_path.read_text())
+    assert saved["rows"] == json.loads(json.dumps(report["rows"]))
+    md = int8_custom.markdown_path.read_text()
+    assert "| int8 |" in md and "| fp16 |" in md
+    options = json.loads(int8_custom.options_path.read_text())
+    assert options["options"]["frames"] == 24 and len(options["calibration_frames"]) == 24
+    assert 0.9 < int8_custom.agreement <= 1.0
+
+
+def test_standard_form_and_float_islands(smoke_model, custom, tmp_path):
+    keywords = ("first", "last", "generators")
+    out = tmp_path / "std.int8.onnx"
+    res = quantize_int8(smoke_model.onnx, smoke_model.train_dir, out,
+                        Int8Options(frames=4, eval_frames=2, form="standard", exclude=keywords,
+                                    fp16=False, latency_iters=0))
+    model = onnx.load(str(out))
+    assert not dfm_nodes(model) and res.form == "standard"
+    assert not read_model_header(out).uses_dfm_domain
+    nodes = {n.name: n for n in model.graph.node}
+    inits = {i.name: i for i in model.graph.initializer}
+    info = json.loads(read_model_header(out).metadata["quantization"])
+    float_nodes = set(info["float_nodes"])
+    assert set(res.excluded) <= float_nodes and info["exclusion"] == list(keywords)
+    assert set(exclusion_nodes(custom, ["first"])) <= set(res.excluded)
+    assert set(exclusion_nodes(custom, ["generators"])) <= float_nodes
+    assert any(n.endswith("/phase_conv") for n in res.excluded)   # "last", rewritten
+    for name in float_nodes & set(nodes):                   # float islands keep float weights
+        node = nodes[name]
+        if node.op_type in ("Conv", "ConvTranspose"):
+            assert inits[node.input[1]].data_type == TensorProto.FLOAT
+    assert res.report["rows"][-1]["precision"] == "int8"
+    assert res.report["fp16_skipped"].startswith("not requested")
+
+
+def test_exclusion_keywords(custom):
+    first = exclusion_nodes(custom, ["first"])
+    assert len(first) == 2                                 # the two encoders' conv1
+    inputs = {"rgb", "second"}
+    nodes = {n.name: n for n in custom.graph.node}
+    assert all(set(nodes[n].input) & inputs for n in first)
+    last = exclusion_nodes(custom, ["last"])
+    assert last and all(nodes[n].op_type in ("Conv", "ConvTranspose") for n in last)
+    generators = exclusion_nodes(custom, ["generators"])
+    assert any(nodes[n].op_type == "Conv" for n in generators)
+    cone = set(generators) | {n.name for n in dfm_nodes(custom)}
+    for name in generators:                                 # every output stays in the cone
+        for out in nodes[name].output:
+            assert all(u.name in cone for u in custom.graph.node if out in u.input)
+    with pytest.raises(ConfigError, match="neither a keyword"):
+        exclusion_nodes(custom, ["conv_that_does_not_exist"])
+
+
+def test_user_errors(smoke_model, tmp_path):
+    graph = helper.make_graph([helper.make_node("Relu", ["x"], ["y"])], "g",
+                              [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 3])],
+                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1, 3])])
+    foreign = tmp_path / "foreign.onnx"
+    onnx.save(helper.make_model(graph), str(foreign))
+    with pytest.raises(InputError, match=r"has inputs \['x'\]; .* inputs 'rgb' and 'second'"):
+        quantize_int8(foreign, smoke_model.val_dir, tmp_path / "o.onnx")
+    with pytest.raises(InputError, match="does not exist"):
+        quantize_int8(tmp_path / "missing.onnx", smoke_model.val_dir, tmp_path / "o.onnx")
+    empty = tmp_path / "empty"
+    (empty / "rgb").mkdir(parents=True)
+    (empty / "depth_u16").mkdir()
+    with pytest.raises(InputError, match="no frames"):
+        quantize_int8(smoke_model.onnx, empty, tmp_path / "o.onnx")
+    with pytest.raises(ConfigError, match="must end in .onnx"):
+        quantize_int8(smoke_model.onnx, smoke_model.val_dir, tmp_path / "o.bin")
+    with pytest.raises(ConfigError, match="--method"):
+        Int8Options(method="kl")
+    assert not list(tmp_path.glob("o.*")) and not list(tmp_path.glob(".o.*"))
+    assert math.isfinite(Int8Options().percentile)

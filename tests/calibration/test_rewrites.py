@@ -1,0 +1,78 @@
+"""calibration/rewrites.py: the ConvTranspose rewrite is exact; the float rules pick their nodes."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+from onnx import TensorProto, helper, numpy_helper
+
+from calibration.rewrites import convtranspose_to_depthtospace, cpu_float_nodes
+from calibration.twin import dfm_nodes
+
+
+def _convtranspose_model(rng: np.random.Generator) -> onnx.ModelProto:
+    x = helper.make_tensor_value_info("x", TensorProto.FLOAT, [2, 6, 5, 7])
+    y = helper.make_tensor_value_info("y", TensorProto.FLOAT, [2, 3, 10, 14])
+    inits = [numpy_helper.from_array(rng.standard_normal((6, 4, 2, 2)).astype(np.float32), "w"),
+             numpy_helper.from_array(rng.standard_normal(4).astype(np.float32), "b"),
+             numpy_helper.from_array(rng.standard_normal((4, 3, 3, 3)).astype(np.float32),
+                                     "w3")]
+    nodes = [
+        helper.make_node("ConvTranspose", ["x", "w", "b"], ["up"], name="up", strides=[2, 2],
+                         kernel_shape=[2, 2]),
+        helper.make_node("Relu", ["up"], ["r"], name="relu"),
+        # kernel 3, stride 1: not the k2 s2 pattern, left alone
+        helper.make_node("ConvTranspose", ["r", "w3"], ["y"], name="other",
+                         kernel_shape=[3, 3], pads=[1, 1, 1, 1]),
+    ]
+    graph = helper.make_graph(nodes, "g", [x], [y], inits)
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
+
+
+def _run(model: onnx.ModelProto, feed: dict[str, np.ndarray]) -> np.ndarray:
+    sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    return sess.run(None, feed)[0]
+
+
+def test_convtranspose_k2s2_becomes_conv_and_depthtospace_exactly():
+    rng = np.random.default_rng(0)
+    model = _convtranspose_model(rng)
+    result = convtranspose_to_depthtospace(model)
+    ops = [n.op_type for n in result.model.graph.node]
+    assert ops == ["Conv", "DepthToSpace", "Relu", "ConvTranspose"]
+    assert result.replaced == {"up": ("up/phase_conv", "up/depth_to_space")}
+    names = {i.name for i in result.model.graph.initializer}
+    assert "w" not in names and "b" not in names and "w3" in names   # unused weights dropped
+    assert [n.op_type for n in model.graph.node][0] == "ConvTranspose"  # input untouched
+    onnx.checker.check_model(result.model, full_check=True)
+    feed = {"x": rng.standard_normal((2, 6, 5, 7)).astype(np.float32)}
+    ref, got = _run(model, feed), _run(result.model, feed)
+    assert got.shape == ref.shape == (2, 3, 10, 14)
+    assert np.allclose(got, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_a_graph_without_the_pattern_is_returned_unchanged():
+    model = _convtranspose_model(np.random.default_rng(1))
+    model.graph.node[0].attribute[0].ints[:] = [1, 1]   # stride 1: not the pattern
+    result = convtranspose_to_depthtospace(model)
+    assert not result.replaced
+    assert [n.op_type for n in result.model.graph.node] == [n.op_type for n in model.graph.node]
+
+
+@pytest.fixture(scope="module")
+def custom(smoke_model):
+    return onnx.load(str(smoke_model.onnx))
+
+
+def test_cpu_float_rules_on_the_smoke_model(custom):
+    rewritten = convtranspose_to_depthtospace(custom)
+    assert len(rewritten.replaced) == 10                  # RTFNet-18's decoder upsampling
+    picked = cpu_float_nodes(rewritten.model)
+    nodes = {n.name: n for n in custom.graph.node}
+    producer = {o: n for n in custom.graph.node for o in n.output}
+    pools = [n for n in picked if nodes[n].op_type == "MaxPool"]
+    assert pools and all(producer[nodes[p].input[0]].op_type == "Add" for p in pools)
+    kernels = [n for n in picked if nodes[n].op_type == "Conv"]
+    assert sorted(kernels) == sorted(producer[d.input[1]].name for d in dfm_nodes(custom))

@@ -1,0 +1,224 @@
+"""Benchmark: INT8 (QDQ) against FP32 in ONNX Runtime on this CPU, and the accuracy delta.
+
+Latency: setup E (DFM-RTFNet) at a realistic size with random seeded
+weights, exported in the custom form, quantised by ``edge-calibrate int8``'s
+library with several option sets, all timed round-robin (one
+``OrtRunner`` per model, same threads, same frame). For each INT8 variant
+the table shows how much of it ONNX Runtime fused into integer kernels
+(``QLinearConv`` etc. in the session's optimised graph) and what stayed
+float between DequantizeLinear / QuantizeLinear.
+
+Accuracy: the smoke-trained model (``edge.training.smoke``; trained once and
+cached) quantised with the default options and compared with FP32 / FP16 on
+its held-out synthetic scenes (the report ``edge-calibrate int8`` writes).
+
+Not part of CI. Run from the repository root:
+
+    python tools/bench_int8.py                       # E, RTFNet-18, 320x480, 2 threads
+    python tools/bench_int8.py --depth 50 --iters 5  # E, RTFNet-50
+    python tools/bench_int8.py --skip-accuracy --variants default,s8s8
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+# the tools folder is not a package: make the repository importable when run as a script
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+#: name -> Int8Options overrides
+VARIANTS: dict[str, dict] = {
+    "default": {},                          # u8 act, s8 per-channel weights, CPU speed-ups
+    "no-speedups": {"cpu_speedups": False},  # the same without calibration.rewrites
+    "s8s8": {"activation_type": "int8", "symmetric_activations": True},
+    "per-tensor": {"per_channel": False},
+    "reduce-range": {"reduce_range": True},
+    "float-ends": {"exclude": ("first", "last")},
+}
+
+
+def _optimised_ops(path: Path, threads: int) -> collections.Counter:
+    """Op counts of the graph ONNX Runtime actually runs (ORT_ENABLE_ALL, CPU)."""
+    import onnx
+    import onnxruntime as ort
+
+    from edge._kernels import kernels
+
+    so = ort.SessionOptions()
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.intra_op_num_threads = threads
+    so.log_severity_level = 3
+    with tempfile.TemporaryDirectory() as tmp:
+        so.optimized_model_filepath = str(Path(tmp) / "opt.onnx")
+        so.register_custom_ops_library(str(kernels.custom_op_library(build=True)))
+        ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        return collections.Counter(n.op_type for n in onnx.load(so.optimized_model_filepath)
+                                   .graph.node)
+
+
+def _latency(paths: dict[str, Path], feed: dict, threads: int, iters: int
+             ) -> tuple[dict[str, list], dict[str, list]]:
+    """Wall times (the runners' own) and process CPU times (ms) of round-robin runs.
+
+    The CPU time (all threads of this process) is reported beside the wall
+    time because a shared machine's load inflates wall times unevenly.
+    """
+    from edge.runtime import OrtRunner
+
+    runners = {k: OrtRunner(p, threads=threads) for k, p in paths.items()}
+    cpu: dict[str, list] = {k: [] for k in runners}
+    for r in runners.values():
+        for _ in range(2):
+            r.infer(feed)
+        r.timings_ms.clear()
+    for _ in range(iters):
+        for k, r in runners.items():
+            c0 = time.process_time()
+            r.infer(feed)
+            cpu[k].append((time.process_time() - c0) * 1e3)
+    return ({k: sorted(r.timings_ms) for k, r in runners.items()},
+            {k: sorted(v) for k, v in cpu.items()})
+
+
+def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
+    from calibration.int8 import Int8Options, quantize_int8
+    from edge.data.synthetic import SceneConfig, write_dataset
+    from edge.metadata import ModelMetadata
+    from edge.preprocess import frame_inputs
+    from edge.runtime import read_model_header
+    from export import export_onnx
+
+    overrides = {"depth": args.depth}
+    if args.dfm_groups:
+        overrides["dfm_groups"] = args.dfm_groups
+    fp32 = work / f"e{args.depth}.onnx"
+    t0 = time.perf_counter()
+    export_onnx(args.setup, fp32, form="custom", height=args.height, width=args.width,
+                overrides=overrides, verify=False, latency_iters=0, threads=args.threads)
+    print(f"exported {args.setup} (RTFNet-{args.depth}) {args.height}x{args.width} in "
+          f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    data = work / "calib"
+    write_dataset(data, SceneConfig(height=args.height, width=args.width), args.frames, seed=7)
+    paths = {"fp32": fp32}
+    seconds = {}
+    for name in args.variants:
+        t0 = time.perf_counter()
+        opts = Int8Options(frames=args.frames, fp16=False, latency_iters=0,
+                           threads=args.threads, exclude=(), **VARIANTS[name])
+        quantize_int8(fp32, data, work / f"int8_{name}.onnx", opts)
+        seconds[name] = time.perf_counter() - t0
+        paths[name] = work / f"int8_{name}.onnx"
+        print(f"quantised {name} in {seconds[name]:.0f} s", file=sys.stderr)
+    from edge.data.readers import open_dataset
+
+    meta = ModelMetadata.from_props(read_model_header(fp32).metadata)
+    feed = frame_inputs(open_dataset(data)[0], meta).feed
+    times, cpu = _latency(paths, feed, args.threads, args.iters)
+    base = times["fp32"][len(times["fp32"]) // 2]
+    cpu_base = cpu["fp32"][len(cpu["fp32"]) // 2]
+    rows = []
+    for name, t in times.items():
+        med = t[len(t) // 2]
+        cpu_med = cpu[name][len(cpu[name]) // 2]
+        ops = _optimised_ops(paths[name], args.threads)
+        integer = sum(v for k, v in ops.items() if k.startswith(("QLinear", "QGemm",
+                                                                  "ConvInteger", "MatMulInteger")))
+        rows.append({"variant": name, "median_ms": med, "min_ms": t[0], "max_ms": t[-1],
+                     "speedup": base / med, "cpu_ms": cpu_med, "cpu_speedup": cpu_base / cpu_med,
+                     "integer_ops": integer,
+                     "float_conv": ops.get("Conv", 0) + ops.get("FusedConv", 0)
+                     + ops.get("NchwcConv", 0),
+                     "float_convtranspose": ops.get("ConvTranspose", 0),
+                     "dequantize": ops.get("DequantizeLinear", 0),
+                     "quantize_s": seconds.get(name),
+                     "mb": paths[name].stat().st_size / 1e6})
+    return rows
+
+
+def bench_accuracy(args: argparse.Namespace, work: Path) -> dict:
+    from calibration.int8 import Int8Options, quantize_int8
+    from edge.training.smoke import cached_smoke_model
+
+    smoke = cached_smoke_model(progress=True)
+    res = quantize_int8(smoke.onnx, smoke.train_dir, work / "smoke.int8.onnx",
+                        Int8Options(frames=32, threads=args.threads,
+                                    latency_iters=args.iters),
+                        eval_data=smoke.val_dir, checkpoint=smoke.checkpoint)
+    return res.report
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--setup", default="E")
+    p.add_argument("--depth", type=int, default=18)
+    p.add_argument("--dfm-groups", type=int, default=0, help="override dfm_groups (0 = setup's)")
+    p.add_argument("--height", type=int, default=320)
+    p.add_argument("--width", type=int, default=480)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--iters", type=int, default=10)
+    p.add_argument("--frames", type=int, default=16, help="calibration frames")
+    p.add_argument("--variants", default=",".join(VARIANTS),
+                   help=f"comma list of {', '.join(VARIANTS)}")
+    p.add_argument("--skip-latency", action="store_true")
+    p.add_argument("--skip-accuracy", action="store_true")
+    p.add_argument("--json", help="also write the results to this JSON file")
+    args = p.parse_args(argv)
+    args.variants = [v for v in args.variants.split(",") if v]
+    unknown = [v for v in args.variants if v not in VARIANTS]
+    if unknown:
+        p.error(f"unknown variant(s) {unknown}; choose from {list(VARIANTS)}")
+
+    import onnxruntime
+
+    from calibration.int8_report import _cpu_flags
+
+    print(f"# INT8 vs FP32, ONNX Runtime {onnxruntime.__version__} CPU, {platform.machine()} "
+          f"({', '.join(_cpu_flags())}), {os.cpu_count()} cores, {args.threads} threads")
+    out: dict = {"args": vars(args)}
+    with tempfile.TemporaryDirectory(prefix="bench_int8.") as tmp:
+        work = Path(tmp)
+        if not args.skip_latency:
+            rows = bench_latency(args, work)
+            out["latency"] = rows
+            print(f"\n## latency: setup {args.setup}, RTFNet-{args.depth}, "
+                  f"{args.height}x{args.width}, random weights, custom form, {args.iters} "
+                  f"round-robin runs\n")
+            print("| variant | wall median ms | wall min ms | speed-up (wall) | CPU ms | "
+                  "speed-up (CPU) | integer ops | float Conv | float ConvTranspose | "
+                  "DequantizeLinear | MB |")
+            print("|---|---|---|---|---|---|---|---|---|---|---|")
+            for r in rows:
+                print(f"| {r['variant']} | {r['median_ms']:.1f} | {r['min_ms']:.1f} | "
+                      f"{r['speedup']:.2f} | {r['cpu_ms']:.1f} | {r['cpu_speedup']:.2f} | "
+                      f"{r['integer_ops']} | {r['float_conv']} | {r['float_convtranspose']} | "
+                      f"{r['dequantize']} | {r['mb']:.1f} |")
+        if not args.skip_accuracy:
+            report = bench_accuracy(args, work)
+            out["accuracy"] = report
+            print(f"\n## accuracy: smoke model (E, RTFNet-18, 64x96), {report['frames']} "
+                  f"held-out synthetic scenes\n")
+            print("| precision | mIoU % | delta | latency ms | speed-up |")
+            print("|---|---|---|---|---|")
+            for r in report["rows"]:
+                lat = r["latency_ms"] or {}
+                print(f"| {r['precision']} | {r['miou']:.2f} | {r['delta_miou']:+.2f} | "
+                      f"{lat.get('median', float('nan')):.1f} | "
+                      f"{(r['speedup'] or float('nan')):.2f} |")
+            if report.get("fp16_skipped"):
+                print(f"\nFP16 skipped: {report['fp16_skipped']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2, default=str) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
