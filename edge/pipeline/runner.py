@@ -222,8 +222,8 @@ class _Run:
         self.capture_thread: threading.Thread | None = None
         self.last_good = time.monotonic()
         self.consecutive_bad = 0
-        self.confusion = np.zeros((3, 3), np.int64)
-        self.has_labels = False
+        self.confusion: Any = None          # edge.metrics ConfusionMatrix once labels show up
+        self.scoring = True
 
     # ------------------------------------------------------------------ queue helpers
     def put(self, index: int, item: Any, stage: str) -> None:
@@ -431,24 +431,26 @@ class _Run:
 
     # ------------------------------------------------------------------ labels
     def score(self, frame: Any, classes: np.ndarray) -> None:
-        if frame.label is None:
+        """Accumulate the frame's class map against its labels (demo, datasets)."""
+        if frame.label is None or not self.scoring:
             return
-        self.has_labels = True
-        gt = frame.label.ravel()
-        ok = gt < 3
-        idx = gt[ok].astype(np.int64) * 3 + classes.ravel()[ok].astype(np.int64)
-        self.confusion += np.bincount(idx, minlength=9).reshape(3, 3)
+        from edge.metrics.confusion import ConfusionMatrix
+
+        if self.confusion is None:
+            self.confusion = ConfusionMatrix(3)
+        try:
+            self.confusion.update(frame.label, classes)
+        except ValueError as exc:             # labels outside 0/1/2/255: stop scoring
+            log.warning("labels of %s are not GMRP classes (%s); no IoU in the summary",
+                        frame.name, exc)
+            self.scoring, self.confusion = False, None
 
     def iou(self) -> dict[str, float] | None:
-        if not self.has_labels:
+        """IoU in percent of drivable area and road anomaly over the run, or None."""
+        if self.confusion is None:
             return None
-        c = self.confusion
-        out = {}
-        for k, name in ((1, "drivable"), (2, "anomaly")):
-            tp = c[k, k]
-            denom = c[k, :].sum() + c[:, k].sum() - tp
-            out[name] = float(100.0 * tp / denom) if denom else float("nan")
-        return out
+        return {name: 100.0 * self.confusion.scores(k).iou
+                for k, name in ((1, "drivable"), (2, "anomaly"))}
 
 
 def _quantiles(values: list[float]) -> dict[str, float]:
