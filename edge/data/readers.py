@@ -393,13 +393,14 @@ class KittiRoadDataset(FrameDataset):
     Args:
         root: the KITTI road folder (holding ``training/``) or a split folder.
         split: ``"training"`` or ``"testing"`` when ``root`` holds both.
-        max_disparity: SGBM search range, pixels (when no disparity folder).
+        max_disparity: SGBM search range, pixels, when no disparity folder
+            (default: scaled with the width, see ``edge.data.stereo``).
     """
 
     layout = "kitti"
 
     def __init__(self, root: str | os.PathLike[str], *, split: str = "training",
-                 max_disparity: int = 128) -> None:
+                 max_disparity: int | None = None) -> None:
         base = _check_root(root)
         folder = base / split if (base / split / "image_2").is_dir() else base
         self.split_dir = folder

@@ -1,50 +1,195 @@
-"""Dense disparity from a rectified stereo pair with OpenCV's semi-global matcher."""
+"""Dense disparity from rectified stereo pairs: OpenCV StereoSGBM or StereoBM, configured
+for the resolution. The one stereo matcher of the project (readers, pipeline, calibration).
+
+The matcher object is built once per image size and reused frame after
+frame (a robot's stream keeps one size). Defaults scale with the image:
+
+- ``num_disparities`` (the search range) = ``width / 8`` rounded up to a
+  multiple of 16 (OpenCV's requirement): 48 at 320 px, 64 at 480 px, 128 at
+  the cropped 920 px GMRP frames. A point at the minimum range of a typical
+  robot camera (focal ~ 0.75 width) then stays inside the search range.
+- ``block_size``: SGBM 5 up to 640 px wide, 7 above; BM 9 up to 480 px, 15
+  above (BM needs larger windows for a stable match).
+- SGBM smoothness penalties from the block size, OpenCV's recommendation
+  for a single (grey) channel: ``P1 = 8 bs^2``, ``P2 = 32 bs^2``.
+
+``pad_left`` (default on) pads both images on the left by the search range
+(border replicated) before matching and crops the result: OpenCV otherwise
+leaves the left ``num_disparities`` columns without disparity, a band where
+the road is otherwise lost. Pixels whose true match lies left of the right
+image cannot be matched correctly; on the synthetic scenes (320x240) about
+90-96 % of the band gets a disparity, of which about 3 % are more than 2 px
+off (against 0.1-0.3 % elsewhere).
+
+Output: (H, W) float32 pixels (OpenCV's 1/16 px fixed point divided out);
+0 where the matcher found no unique, left-right consistent match.
+"""
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
 
 import cv2
 import numpy as np
 
-from edge.errors import InputError
+from edge.errors import ConfigError, InputError
 
-__all__ = ["match_stereo"]
+__all__ = ["STEREO_METHODS", "StereoConfig", "StereoMatcher", "match_stereo"]
+
+STEREO_METHODS = ("sgbm", "bm")
 
 
-def match_stereo(left: np.ndarray, right: np.ndarray, *, max_disparity: int = 64,
-                 block_size: int = 5) -> np.ndarray:
-    """Left-view disparity of a rectified pair (StereoSGBM, 3-way mode).
+@dataclasses.dataclass(frozen=True)
+class StereoConfig:
+    """Stereo matching parameters (``--set stereo.<field>=value``); None = scaled default.
+
+    Attributes:
+        method: ``"sgbm"`` (semi-global, 3-way; better) or ``"bm"`` (block
+            matching; faster, sparser).
+        num_disparities: search range, pixels (multiple of 16); None = width / 8.
+        block_size: odd matching window side, pixels; None = by width and method.
+        p1, p2: SGBM smoothness penalties; None = 8 bs^2 and 32 bs^2.
+        uniqueness_ratio: margin (percent) by which the best match must win.
+        speckle_window: speckle filter window (pixels; 0 disables).
+        speckle_range: speckle filter disparity range (OpenCV multiplies it by 16).
+        disp12_max_diff: left-right consistency tolerance, pixels (-1 disables).
+        pad_left: pad the images on the left by the search range so the left
+            band gets disparities (see the module docstring).
+    """
+
+    method: str = "sgbm"
+    num_disparities: int | None = None
+    block_size: int | None = None
+    p1: int | None = None
+    p2: int | None = None
+    uniqueness_ratio: int = 10
+    speckle_window: int = 100
+    speckle_range: int = 2
+    disp12_max_diff: int = 1
+    pad_left: bool = True
+
+    def __post_init__(self) -> None:
+        if self.method not in STEREO_METHODS:
+            raise ConfigError(f"stereo.method={self.method!r} is not one of "
+                              f"{', '.join(STEREO_METHODS)}")
+        if self.num_disparities is not None and (
+                self.num_disparities < 16 or self.num_disparities % 16):
+            good = max(16, int(math.ceil(self.num_disparities / 16)) * 16)
+            raise ConfigError(f"stereo.num_disparities={self.num_disparities} must be a "
+                              f"positive multiple of 16; use {good}")
+        if self.block_size is not None:
+            low = 5 if self.method == "bm" else 1
+            if self.block_size < low or self.block_size % 2 == 0:
+                raise ConfigError(f"stereo.block_size={self.block_size} must be odd and >= "
+                                  f"{low} for {self.method}, e.g. {max(low, 5)}")
+        if self.p1 is not None and self.p2 is not None and self.p2 <= self.p1:
+            raise ConfigError(f"stereo.p2={self.p2} must exceed stereo.p1={self.p1}")
+
+    def resolved(self, width: int) -> dict[str, Any]:
+        """The parameters used for images ``width`` pixels wide (Nones filled in)."""
+        num = self.num_disparities or max(16, int(math.ceil(width / 8 / 16)) * 16)
+        if self.block_size is not None:
+            bs = self.block_size
+        elif self.method == "sgbm":
+            bs = 5 if width <= 640 else 7
+        else:
+            bs = 9 if width <= 480 else 15
+        out = dataclasses.asdict(self)
+        out.update(num_disparities=num, block_size=bs)
+        if self.method == "sgbm":
+            out.update(p1=self.p1 or 8 * bs * bs, p2=self.p2 or 32 * bs * bs)
+        return out
+
+
+class StereoMatcher:
+    """Left-view disparity of rectified pairs, one matcher kept per image size.
 
     Args:
-        left: (H, W, 3) uint8 RGB left image.
-        right: (H, W, 3) uint8 RGB right image, same size.
-        max_disparity: search range in pixels; rounded up to a multiple of 16.
-        block_size: odd matching block size (3..11).
+        config: :class:`StereoConfig` (defaults when None).
+    """
+
+    def __init__(self, config: StereoConfig | None = None) -> None:
+        self.config = config or StereoConfig()
+        self._size: tuple[int, int] | None = None
+        self._matcher: Any = None
+        self.params: dict[str, Any] = {}
+
+    def _build(self, width: int, height: int) -> None:
+        p = self.config.resolved(width)
+        if p["method"] == "sgbm":
+            m = cv2.StereoSGBM_create(
+                minDisparity=0, numDisparities=p["num_disparities"],
+                blockSize=p["block_size"], P1=p["p1"], P2=p["p2"],
+                disp12MaxDiff=p["disp12_max_diff"], uniquenessRatio=p["uniqueness_ratio"],
+                speckleWindowSize=p["speckle_window"], speckleRange=p["speckle_range"],
+                mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        else:
+            m = cv2.StereoBM_create(numDisparities=p["num_disparities"],
+                                    blockSize=p["block_size"])
+            m.setUniquenessRatio(p["uniqueness_ratio"])
+            m.setSpeckleWindowSize(p["speckle_window"])
+            m.setSpeckleRange(p["speckle_range"])
+            m.setDisp12MaxDiff(p["disp12_max_diff"])
+        self._matcher, self._size, self.params = m, (width, height), p
+
+    def compute(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """Disparity of a rectified pair.
+
+        Args:
+            left: (H, W, 3) uint8 RGB (or (H, W) uint8 grey) left image.
+            right: the right image, same shape and dtype.
+
+        Returns:
+            (H, W) float32 disparity, pixels; 0 = no match.
+
+        Raises:
+            InputError: malformed or mismatched images.
+        """
+        for name, img in (("left", left), ("right", right)):
+            if not (isinstance(img, np.ndarray) and img.dtype == np.uint8
+                    and (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3))
+                    and img.size > 0):
+                raise InputError(f"{name} image must be (H, W, 3) uint8 RGB, got "
+                                 f"{getattr(img, 'shape', None)} {getattr(img, 'dtype', None)}")
+        if left.shape != right.shape:
+            raise InputError(f"stereo images differ in size: left {left.shape[:2]}, right "
+                             f"{right.shape[:2]}; rectify both to the same size")
+        h, w = left.shape[:2]
+        if self._size != (w, h):
+            self._build(w, h)
+        gl = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY) if left.ndim == 3 else left
+        gr = cv2.cvtColor(right, cv2.COLOR_RGB2GRAY) if right.ndim == 3 else right
+        pad = self.params["num_disparities"] if self.config.pad_left else 0
+        if pad:
+            gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+            gr = cv2.copyMakeBorder(gr, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        raw = self._matcher.compute(gl, gr)
+        if pad:
+            raw = raw[:, pad:]
+        disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
+        disp[disp <= 0] = 0.0
+        return disp
+
+
+def match_stereo(left: np.ndarray, right: np.ndarray, *, max_disparity: int | None = None,
+                 block_size: int | None = None) -> np.ndarray:
+    """One-off disparity of a rectified pair with SGBM (a :class:`StereoMatcher` per call).
+
+    Args:
+        left, right: (H, W, 3) uint8 RGB images of the same size.
+        max_disparity: search range in pixels, rounded up to a multiple of 16
+            (default: the width-scaled default of :class:`StereoConfig`).
+        block_size: odd matching block size (default: by width).
 
     Returns:
-        (H, W) float32 disparity, pixels (1/16 px resolution); 0 where the
-        matcher found no (unique, left-right consistent) match.
+        (H, W) float32 disparity, pixels; 0 where no match was found.
 
     Raises:
-        InputError: mismatched or malformed images, bad parameters.
+        InputError: malformed or mismatched images.
+        ConfigError: bad ``block_size``.
     """
-    for name, img in (("left", left), ("right", right)):
-        if not (isinstance(img, np.ndarray) and img.ndim == 3 and img.shape[2] == 3
-                and img.dtype == np.uint8):
-            raise InputError(f"{name} image must be (H, W, 3) uint8 RGB, got "
-                             f"{getattr(img, 'shape', None)} {getattr(img, 'dtype', None)}")
-    if left.shape != right.shape:
-        raise InputError(f"stereo images differ in size: left {left.shape[:2]}, right "
-                         f"{right.shape[:2]}; rectify both to the same size")
-    if block_size < 3 or block_size % 2 == 0:
-        raise InputError(f"block_size={block_size} must be odd and >= 3, e.g. 5")
-    num = max(16, int(np.ceil(max_disparity / 16.0)) * 16)
-    gl = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY)
-    gr = cv2.cvtColor(right, cv2.COLOR_RGB2GRAY)
-    area = block_size * block_size
-    matcher = cv2.StereoSGBM_create(
-        minDisparity=0, numDisparities=num, blockSize=block_size, P1=8 * area, P2=32 * area,
-        disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
-        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    raw = matcher.compute(gl, gr).astype(np.float32) * np.float32(1.0 / 16.0)
-    raw[raw <= 0] = 0.0
-    return raw
+    num = None if max_disparity is None else max(16, int(math.ceil(max_disparity / 16)) * 16)
+    return StereoMatcher(StereoConfig(num_disparities=num, block_size=block_size)).compute(
+        left, right)

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+from edge.data.stereo import STEREO_METHODS, StereoConfig, StereoMatcher
 from edge.pipeline.core import (
     DISPARITY_SOURCES,
     Pipeline,
@@ -34,7 +35,6 @@ from edge.pipeline.sources import (
     VideoSource,
     parse_camera,
 )
-from edge.pipeline.stereo import STEREO_METHODS, StereoConfig, StereoMatcher
 
 __all__ = [
     "DISPARITY_SOURCES",

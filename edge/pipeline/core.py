@@ -2,7 +2,7 @@
 
 Stages (each timed, monotonic clock, milliseconds):
 
-- ``disparity``: StereoSGBM/BM on a rectified pair (:mod:`edge.pipeline.stereo`),
+- ``disparity``: StereoSGBM/BM on a rectified pair (:mod:`edge.data.stereo`),
   or depth -> disparity (``d = fx B / Z``) for RGB-D input, or a disparity given
   by the source;
 - ``geometry``: the second modality the model's metadata names, computed by
@@ -34,9 +34,9 @@ import numpy as np
 
 from edge._kernels import kernels
 from edge.data.frame import Frame
+from edge.data.stereo import StereoConfig, StereoMatcher
 from edge.errors import ConfigError, InputError
 from edge.pipeline.geometry import GeometryConfig, segment_geometry
-from edge.pipeline.stereo import StereoConfig, StereoMatcher
 from edge.rig import Rig, load_rig
 
 __all__ = [
@@ -254,8 +254,9 @@ class Pipeline:
                 raise InputError(f"--model {path} is a torch checkpoint; the run path takes "
                                  f"ONNX: export it with 'edge-export --checkpoint {path} "
                                  f"-o model.onnx'")
+            # no spinning: the capture and geometry threads share the cores
             runner = OrtRunner(path, providers=self.config.providers,
-                               threads=self.config.threads)
+                               threads=self.config.threads, spinning=False)
         else:
             runner = model
         meta = runner.metadata

@@ -58,7 +58,7 @@ class OrtRunner:
 
     Args:
         model: ``.onnx`` path or an ``onnxruntime.InferenceSession``.
-        providers, threads: passed to :func:`edge.runtime.create_session`.
+        providers, threads, spinning: passed to :func:`edge.runtime.create_session`.
 
     Attributes:
         inputs, outputs: :class:`TensorSpec` lists from the session.
@@ -68,9 +68,11 @@ class OrtRunner:
     """
 
     def __init__(self, model: str | os.PathLike[str] | Any, *,
-                 providers: Sequence[str] | None = None, threads: int | None = None) -> None:
+                 providers: Sequence[str] | None = None, threads: int | None = None,
+                 spinning: bool = True) -> None:
         if isinstance(model, (str, os.PathLike)):
-            self.session = create_session(model, providers=providers, threads=threads)
+            self.session = create_session(model, providers=providers, threads=threads,
+                                          spinning=spinning)
             self.path = str(model)
         else:
             self.session = model

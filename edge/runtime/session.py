@@ -71,7 +71,8 @@ def select_providers(providers: Sequence[str] | None = None) -> list[str]:
 
 def create_session(model_path: str | os.PathLike[str], *,
                    providers: Sequence[str] | None = None,
-                   threads: int | None = None) -> onnxruntime.InferenceSession:
+                   threads: int | None = None,
+                   spinning: bool = True) -> onnxruntime.InferenceSession:
     """An ONNX Runtime session for a model file.
 
     Args:
@@ -80,6 +81,10 @@ def create_session(model_path: str | os.PathLike[str], *,
             ``"CPUExecutionProvider"`` ...); default TensorRT > CUDA > CPU
             among those available.
         threads: intra-op threads (default: onnxruntime's choice).
+        spinning: let idle intra-op threads busy-wait for work (ORT's default,
+            fastest when inference owns the cores). Turn it off when other
+            threads share the cores (the pipeline's capture and geometry
+            stages): spinning workers then steal their time.
 
     Raises:
         InputError: missing/corrupt model, unavailable provider.
@@ -96,6 +101,8 @@ def create_session(model_path: str | os.PathLike[str], *,
             raise InputError(f"threads must be >= 1, got {threads}")
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
+    if not spinning:
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if header.uses_dfm_domain:
         from edge._kernels import kernels
         from kernels.native import NativeBuildError

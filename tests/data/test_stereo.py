@@ -1,12 +1,14 @@
-"""edge/data/stereo.py: SGBM wrapper input checks (matching quality: test_synthetic.py)."""
+"""edge/data/stereo.py: the stereo matcher against shifted textures and the synthetic
+scenes' exact disparity; input checks."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from edge.data.stereo import match_stereo
-from edge.errors import InputError
+from edge.data.stereo import StereoConfig, StereoMatcher, match_stereo
+from edge.data.synthetic import SceneConfig, render_scene
+from edge.errors import ConfigError, InputError
 
 
 def test_shifted_random_texture_gives_its_shift():
@@ -27,5 +29,65 @@ def test_bad_inputs():
         match_stereo(img, img[:10])
     with pytest.raises(InputError, match="uint8"):
         match_stereo(img.astype(np.float32), img)
-    with pytest.raises(InputError, match="block_size"):
+    with pytest.raises(ConfigError, match="block_size"):
         match_stereo(img, img, block_size=4)
+
+
+def test_narrow_images_do_not_trip_opencv():
+    rng = np.random.default_rng(1)
+    left = (rng.random((40, 90, 3)) * 255).astype(np.uint8)
+    d = match_stereo(left, np.roll(left, -5, axis=1), max_disparity=128)
+    assert d.shape == (40, 90)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return render_scene(SceneConfig(height=120, width=160, disparity_noise=0.0,
+                                    invalid_fraction=0.0), seed=3)
+
+
+def _errors(disp, truth):
+    both = (disp > 0) & (truth > 0)
+    return np.abs(disp[both] - truth[both]), both
+
+
+def test_sgbm_matches_the_true_disparity(scene):
+    m = StereoMatcher()
+    disp = m.compute(scene.rgb, scene.right)
+    assert disp.shape == scene.rgb.shape[:2] and disp.dtype == np.float32
+    err, both = _errors(disp, scene.disparity)
+    assert both.mean() > 0.85
+    assert np.median(err) < 0.5 and (err > 2).mean() < 0.02
+    assert m.params["num_disparities"] == 32          # 160 / 8 -> 20 -> next multiple of 16
+    assert m.params["p1"] == 8 * 25 and m.params["p2"] == 32 * 25
+
+
+def test_left_padding_recovers_the_left_band(scene):
+    band = np.s_[:, :32]
+    plain = StereoMatcher(StereoConfig(pad_left=False)).compute(scene.rgb, scene.right)
+    padded = StereoMatcher().compute(scene.rgb, scene.right)
+    assert (plain[band] > 0).mean() == 0.0            # OpenCV leaves the band empty
+    assert (padded[band] > 0).mean() > 0.6
+    err, _ = _errors(padded[band], scene.disparity[band])
+    assert np.median(err) < 1.0
+
+
+def test_block_matching_is_sparser_but_right(scene):
+    disp = StereoMatcher(StereoConfig(method="bm")).compute(scene.rgb, scene.right)
+    err, both = _errors(disp, scene.disparity)
+    assert both.mean() > 0.3 and np.median(err) < 1.0
+
+
+def test_bad_settings_and_inputs():
+    with pytest.raises(ConfigError, match="multiple of 16; use 48"):
+        StereoConfig(num_disparities=40)
+    with pytest.raises(ConfigError, match="odd"):
+        StereoConfig(block_size=4)
+    with pytest.raises(ConfigError, match="not one of"):
+        StereoConfig(method="census")
+    m = StereoMatcher()
+    a = np.zeros((20, 30, 3), np.uint8)
+    with pytest.raises(InputError, match="differ in size"):
+        m.compute(a, np.zeros((20, 32, 3), np.uint8))
+    with pytest.raises(InputError, match="uint8"):
+        m.compute(a.astype(np.float32), a)
