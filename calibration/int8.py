@@ -6,8 +6,9 @@ The route, step by step:
    over the ``data`` dataset (a GMRP / KITTI road / edge-synth folder), fed
    through :func:`edge.preprocess.frame_inputs` with the model's metadata:
    the one input function of training, evaluation and the runtime. The
-   evaluation frames are ``eval_data``'s, or else the frames of ``data``
-   left over (disjoint from the calibration frames by construction).
+   evaluation frames are ``eval_data``'s, or else (also when ``eval_data``
+   is the ``data`` folder itself) the frames of ``data`` left over:
+   disjoint from the calibration frames by construction.
 2. **Twin.** ORT's calibrator cannot load the native ``dfm`` library, so the
    ranges are collected on the standard-op twin (:mod:`calibration.twin`):
    the same weights and tensor names, every ``DynamicChannelwiseConv``
@@ -20,10 +21,11 @@ The route, step by step:
    ``uint8`` asymmetric by default (ORT's choice for x86 with VNNI;
    ``activation_type="int8"`` + ``symmetric_activations`` for ARM / GPU
    back ends). ``form="custom"`` quantises the custom graph itself: its
-   ``dfm`` nodes are excluded and stay float, reading ``DequantizeLinear``
-   outputs and feeding ``QuantizeLinear`` inputs, and run with the native
-   kernel. ``form="standard"`` quantises the twin, with the
-   decomposition nodes likewise kept float. With ``cpu_speedups`` (default)
+   ``dfm`` nodes are excluded and stay float (their inputs are
+   ``DequantizeLinear`` outputs or float nodes, their outputs feed
+   ``QuantizeLinear`` or float nodes) and run with the native kernel.
+   ``form="standard"`` quantises the twin, with the decomposition nodes
+   likewise kept float. With ``cpu_speedups`` (default)
    the graph first gets the exact rewrites and float rules of
    :mod:`calibration.rewrites` that make ORT's CPU kernels fast.
 5. **Float islands** (``exclude``): node names, and the keywords ``first``
@@ -276,6 +278,8 @@ def _split(data: str | os.PathLike[str], eval_data: str | os.PathLike[str] | Non
            opts: Int8Options) -> tuple[_Subset, _Subset | None]:
     ds = _open(data, "--data")
     calib = _spread(len(ds), opts.frames)
+    if eval_data is not None and Path(eval_data).resolve() == Path(data).resolve():
+        eval_data = None                       # the same folder: evaluate on the rest
     if eval_data is not None:
         eds = _open(eval_data, "--eval-data")
         n = len(eds) if not opts.eval_frames else min(opts.eval_frames, len(eds))
@@ -394,12 +398,14 @@ def exclusion_nodes(model: Any, keywords: Sequence[str]) -> list[str]:
 
 @contextlib.contextmanager
 def _quiet() -> Iterator[None]:
-    """ORT's quantisation logs advice at WARNING on the root logger; keep stderr clean."""
+    """ORT's quantisation logs advice at WARNING on the root logger and its histogram
+    calibrators print progress to stdout; keep stderr clean and stdout for ``--json``."""
     root = logging.getLogger()
     old = root.level
     root.setLevel(logging.ERROR)
     try:
-        yield
+        with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+            yield
     finally:
         root.setLevel(old)
 

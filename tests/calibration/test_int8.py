@@ -130,7 +130,7 @@ def test_standard_form_and_float_islands(smoke_model, custom, tmp_path):
     out = tmp_path / "std.int8.onnx"
     res = quantize_int8(smoke_model.onnx, smoke_model.train_dir, out,
                         Int8Options(frames=4, eval_frames=2, form="standard", exclude=keywords,
-                                    fp16=False, latency_iters=0))
+                                    method="percentile", fp16=False, latency_iters=0))
     model = onnx.load(str(out))
     assert not dfm_nodes(model) and res.form == "standard"
     assert not read_model_header(out).uses_dfm_domain
@@ -139,6 +139,7 @@ def test_standard_form_and_float_islands(smoke_model, custom, tmp_path):
     info = json.loads(read_model_header(out).metadata["quantization"])
     float_nodes = set(info["float_nodes"])
     assert set(res.excluded) <= float_nodes and info["exclusion"] == list(keywords)
+    assert info["method"] == "percentile"
     assert set(exclusion_nodes(custom, ["first"])) <= set(res.excluded)
     assert set(exclusion_nodes(custom, ["generators"])) <= float_nodes
     assert any(n.endswith("/phase_conv") for n in res.excluded)   # "last", rewritten
