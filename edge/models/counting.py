@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import weakref
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import torch
 from torch import Tensor, nn
@@ -47,6 +47,14 @@ class OpCount:
         self.macs += other.macs
         self.bytes_read += other.bytes_read
         self.bytes_written += other.bytes_written
+
+    @classmethod
+    def sum(cls, counts: Iterable[OpCount]) -> OpCount:
+        """A new count holding the sum of ``counts``."""
+        tot = cls()
+        for c in counts:
+            tot.add(c)
+        return tot
 
 
 def _tensors(tree) -> list[Tensor]:
@@ -103,10 +111,7 @@ class ForwardCount:
 
     @property
     def total(self) -> OpCount:
-        tot = OpCount()
-        for c in self.parts.values():
-            tot.add(c)
-        return tot
+        return OpCount.sum(self.parts.values())
 
 
 def count_forward(model: nn.Module, inputs: Sequence[Tensor],

@@ -92,10 +92,7 @@ class PartCosts:
 
     @property
     def total(self) -> OpCount:
-        tot = OpCount()
-        for c in self.parts.values():
-            tot.add(c)
-        return tot
+        return OpCount.sum(self.parts.values())
 
     def to_dict(self) -> dict[str, Any]:
         def d(c: OpCount) -> dict[str, int]:
