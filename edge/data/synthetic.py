@@ -85,6 +85,10 @@ class SceneConfig:
             metres; kept under GMRP's 10 m depth cap so GMRP-layout readers
             keep it.
         anomalies: (min, max) number of anomalies per scene.
+        anomaly_distance: (min, max) distance ahead of the camera at which
+            single scenes place anomalies, metres (sequences lay them out
+            along the road instead); the max must stay below
+            ``backdrop_distance``.
         anomaly_kinds: kinds to draw from (subset of ``ANOMALY_KINDS``).
         max_anomaly_fraction: an anomaly is only placed while the union of
             the placed anomalies' silhouettes stays under this fraction of
@@ -108,6 +112,7 @@ class SceneConfig:
     road_width: tuple[float, float] = (2.5, 5.0)
     backdrop_distance: float = 9.5
     anomalies: tuple[int, int] = (1, 5)
+    anomaly_distance: tuple[float, float] = (1.2, 7.6)
     anomaly_kinds: tuple[str, ...] = ANOMALY_KINDS
     max_anomaly_fraction: float = 0.2
     disparity_noise: float = 0.5
@@ -125,10 +130,14 @@ class SceneConfig:
         for name in ("focal_scale", "baseline", "backdrop_distance", "texel", "fps"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"SceneConfig {name}={getattr(self, name)!r} must be > 0")
-        for name in ("camera_height", "pitch", "road_width", "anomalies"):
+        for name in ("camera_height", "pitch", "road_width", "anomalies", "anomaly_distance"):
             lo, hi = getattr(self, name)
             if lo > hi:
                 raise ConfigError(f"SceneConfig {name}=({lo}, {hi}): min exceeds max")
+        if not (0.0 < self.anomaly_distance[0]
+                and self.anomaly_distance[1] < self.backdrop_distance):
+            raise ConfigError(f"SceneConfig anomaly_distance={self.anomaly_distance}: must lie "
+                              f"in (0, backdrop_distance={self.backdrop_distance}) metres")
         if not 0.05 <= self.camera_height[0]:
             raise ConfigError(f"SceneConfig camera_height={self.camera_height}: must be >= 0.05 m")
         if not 0.0 <= self.invalid_fraction < 1.0:
@@ -723,7 +732,7 @@ def render_scene(config: SceneConfig | None = None, seed: int = 0, *, right: boo
     base = gen.draw_world_base(rng)
     pose = gen.draw_pose(rng, base["road_width"])
     count = int(rng.integers(cfg.anomalies[0], cfg.anomalies[1] + 1))
-    objects = gen._objects_in(rng, base, count, (1.2, 0.8 * cfg.backdrop_distance))
+    objects = gen._objects_in(rng, base, count, cfg.anomaly_distance)
     objects = gen.limit_coverage(objects, pose)
     world = _World(objects=tuple(objects), **base)
     return gen.frame(world, pose, name or f"synth_{int(seed):06d}", rng, right, None)

@@ -80,6 +80,21 @@ def test_noise_holes_and_anomaly_cap():
     assert noise.std() == pytest.approx(0.5, rel=0.05) and abs(noise.mean()) < 0.02
 
 
+def test_anomalies_stand_within_the_configured_distance():
+    """Objects are placed 1.2-2 m ahead: their pixels' depth stays near that band."""
+    cfg = SceneConfig(height=96, width=128, disparity_noise=0.0, invalid_fraction=0.0,
+                      anomalies=(2, 4), anomaly_distance=(1.2, 2.0), max_roll=0.0,
+                      max_yaw=0.0)
+    depths = np.concatenate([f.depth[f.label == 2] for f in
+                             (render_scene(cfg, seed, right=False) for seed in range(4))])
+    assert depths.size > 0
+    # the camera may stand 0.25 road widths aside and objects span up to ~1.6 m,
+    # so allow their extent around the band (the default reaches 7.6 m)
+    assert depths.max() < 2.0 + 1.0 and depths.min() > 0.5
+    with pytest.raises(ConfigError, match="anomaly_distance"):
+        SceneConfig(anomaly_distance=(1.0, 12.0))
+
+
 def test_rolls_stay_within_the_configured_range():
     cfg = SceneConfig(height=32, width=48, max_roll=math.radians(2.0))
     rolls = [render_scene(cfg, s, right=False).truth.roll for s in range(20)]
