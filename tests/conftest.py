@@ -16,3 +16,13 @@ def tiny_exports(tmp_path_factory):
     return {form: export_onnx("E", out / f"e_{form}.onnx", form=form, height=H, width=W,
                               overrides=TINY, latency_iters=1)
             for form in ("custom", "standard", "tensorrt")}
+
+
+@pytest.fixture(scope="session")
+def smoke_model():
+    """The synthetic smoke model (``edge.training.smoke``): checkpoint, onnx, train_dir,
+    val_dir, metrics, onnx_metrics, history, seconds. Trained once per recipe hash and
+    cached under ``$DFM_EDGE_CACHE`` (default ``~/.cache/dfm-edge``)."""
+    from edge.training.smoke import cached_smoke_model
+
+    return cached_smoke_model()

@@ -151,7 +151,7 @@ def bench_accuracy(args: argparse.Namespace, work: Path) -> dict:
     res = quantize_int8(smoke.onnx, smoke.train_dir, work / "smoke.int8.onnx",
                         Int8Options(frames=32, threads=args.threads,
                                     latency_iters=args.iters),
-                        eval_data=smoke.val_dir, checkpoint=smoke.checkpoint)
+                        eval_data=smoke.test_dir, checkpoint=smoke.checkpoint)
     return res.report
 
 

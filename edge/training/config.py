@@ -60,6 +60,10 @@ class TrainConfig:
         roll: fixed-rig roll for the disparity transformation, radians
             (None = fitted per frame).
         log_every: also log a step record every N steps (0 = epochs only).
+        head_bias: start-up shift of RTFNet's output BatchNorm bias
+            (:func:`edge.training.init.shift_output_bias`), applied when the
+            decoder starts from random weights (no init checkpoint, no
+            resume); 0 = the official initialisation.
         save_last: write ``last.pt`` after every epoch (False: only after the
             last one; ``best.pt`` is written whenever validation improves).
     """
@@ -89,6 +93,7 @@ class TrainConfig:
     roll: float | None = None
     log_every: int = 0
     save_last: bool = True
+    head_bias: float = 0.0
 
     def __post_init__(self) -> None:
         if self.lr <= 0:

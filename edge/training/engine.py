@@ -52,7 +52,7 @@ from edge.metrics import SegmentationMetrics
 from edge.models import build_model, model_metadata, read_checkpoint, save_checkpoint
 from edge.training.config import TrainConfig, cache_root, load_train_config, split_overrides
 from edge.training.dataset import Augment, SegmentationDataset
-from edge.training.init import load_backbone_weights, load_init_checkpoint
+from edge.training.init import load_backbone_weights, load_init_checkpoint, shift_output_bias
 from edge.training.splits import read_name_list, split_indices
 
 __all__ = ["DistContext", "TrainResult", "train", "validate"]
@@ -336,6 +336,9 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
             print(f"edge-train: init checkpoint {init_checkpoint}: loaded "
                   f"{len(report.loaded)} tensors; not loaded: {report.describe()}",
                   file=sys.stderr)
+    if cfg.head_bias and init_checkpoint is None and resume_ckpt is None:
+        shift_output_bias(model, cfg.head_bias)
+        init["head_bias"] = cfg.head_bias
     if resume_ckpt is not None:
         try:
             model.load_state_dict(resume_ckpt["model"], strict=True)

@@ -12,6 +12,8 @@
   the shared encoder / decoder weights and reports its new fusion modules
   as missing; tensors of another shape (e.g. a 9-class MFNet decoder head
   for our 3 classes) are skipped and reported.
+- :func:`shift_output_bias`: an optional start-up shift of RTFNet's output
+  layer (see the function).
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from edge.errors import ConfigError, InputError
 from edge.models import LoadReport, load_official_state_dict
 from edge.models.resnet import load_torchvision_state_dict, resnet
 
-__all__ = ["load_backbone_weights", "load_init_checkpoint", "read_state_dict"]
+__all__ = ["load_backbone_weights", "load_init_checkpoint", "read_state_dict",
+           "shift_output_bias"]
 
 _ENCODER_PARTS = ("conv1", "bn1", "layer1", "layer2", "layer3", "layer4")
 
@@ -106,3 +109,21 @@ def load_init_checkpoint(model: nn.Module, path: str | os.PathLike[str]) -> Load
         raise InputError(f"no tensor of {path} matches the model ({report.describe()}); "
                          f"is it an RTFNet-{model.config.depth} checkpoint?")
     return report
+
+
+def shift_output_bias(model: nn.Module, shift: float) -> None:
+    """Add ``shift`` to the BatchNorm bias that ends RTFNet's residual output path.
+
+    RTFNet's logits are ``relu(bn3(...) + upsample(x))`` (the official network
+    ends in a ReLU). From random weights about half of each class's output
+    pre-activations are negative, and a class whose pre-activation becomes
+    negative everywhere (a rare class pushed down at every other pixel)
+    receives no gradient again. A positive shift of the ``deconv5.1.upsample``
+    BatchNorm bias (``beta``) starts every class in the ReLU's linear range.
+    Only for training from scratch (a trained head keeps its own); FuseNet
+    has no final ReLU and is left unchanged.
+    """
+    if shift == 0 or model.config.family != "rtfnet":
+        return
+    with torch.no_grad():
+        model.deconv5[1].upsample[1].bias.add_(float(shift))

@@ -23,11 +23,12 @@ def custom(smoke_model):
 
 @pytest.fixture(scope="module")
 def int8_custom(smoke_model, tmp_path_factory):
-    """The default INT8 job on the smoke model: custom form, report on the held-out scenes."""
+    """The default INT8 job on the smoke model: custom form, report on the held-out test
+    scenes (those of ``smoke_model.onnx_metrics``)."""
     out = tmp_path_factory.mktemp("int8") / "smoke.int8.onnx"
     opts = Int8Options(frames=24, threads=2, latency_iters=2)
     return quantize_int8(smoke_model.onnx, smoke_model.train_dir, out, opts,
-                         eval_data=smoke_model.val_dir, checkpoint=smoke_model.checkpoint)
+                         eval_data=smoke_model.test_dir, checkpoint=smoke_model.checkpoint)
 
 
 def _feed(runner: OrtRunner, seed: int = 0) -> dict[str, np.ndarray]:

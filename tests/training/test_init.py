@@ -8,7 +8,7 @@ import torch
 from edge.errors import ConfigError, InputError
 from edge.models import build_model
 from edge.models.resnet import resnet
-from edge.training.init import load_backbone_weights, load_init_checkpoint
+from edge.training.init import load_backbone_weights, load_init_checkpoint, shift_output_bias
 from tests.helpers.tiny import TINY
 
 
@@ -71,3 +71,19 @@ def test_official_checkpoint_of_another_modality_is_refused(tmp_path):
     (tmp_path / "junk.pth").write_bytes(b"not a torch file")
     with pytest.raises(InputError, match="cannot read init checkpoint"):
         load_init_checkpoint(build_model("E", **TINY), tmp_path / "junk.pth")
+
+
+def test_output_bias_shift_moves_the_logits_up():
+    torch.manual_seed(2)
+    model = build_model("E", **TINY).eval()
+    rgb, second = torch.randn(1, 3, 64, 96), torch.randn(1, 1, 64, 96)
+    with torch.no_grad():
+        before = model(rgb, second)
+        bias = model.deconv5[1].upsample[1].bias.clone()
+        shift_output_bias(model, 2.5)
+        after = model(rgb, second)
+    torch.testing.assert_close(model.deconv5[1].upsample[1].bias, bias + 2.5)
+    # the shift adds 2.5 before the final ReLU: where both are positive they differ by it
+    both = (before > 0) & (after > 0)
+    torch.testing.assert_close(after[both] - before[both], torch.full_like(after[both], 2.5))
+    assert (after == 0).float().mean() < (before == 0).float().mean()
