@@ -111,8 +111,8 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     seconds = {}
     for name in args.variants:
         t0 = time.perf_counter()
-        opts = Int8Options(frames=args.frames, fp16=False, latency_iters=0,
-                           threads=args.threads, exclude=(), **VARIANTS[name])
+        opts = Int8Options(**{"frames": args.frames, "fp16": False, "latency_iters": 0,
+                              "threads": args.threads, "exclude": (), **VARIANTS[name]})
         quantize_int8(fp32, data, work / f"int8_{name}.onnx", opts)
         seconds[name] = time.perf_counter() - t0
         paths[name] = work / f"int8_{name}.onnx"
