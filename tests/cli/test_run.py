@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from edge.cli.run import main
+from tests.helpers.shared_data import gmrp_dir
 from tests.pipeline.media import count_video_frames, write_sbs_video
 from tests.pipeline.toy_model import write_toy_model
 
@@ -203,9 +204,7 @@ def test_images_of_each_layout(layout, tmp_path, capsys):
 
     extra: list[str] = []
     if layout == "gmrp":
-        root = Path(__file__).resolve().parents[3] / "shared" / "data" / "gmrp"
-        if not root.is_dir():
-            pytest.skip("the GMRP samples beside the brief are not here")
+        root = gmrp_dir()
     elif layout == "kitti":
         root = _kitti_folder(tmp_path / "kitti")
     else:
