@@ -28,10 +28,16 @@ def _weights(path):
 
 
 def _max_rel_diff(a, b):
+    """Largest |a - b| of a tensor relative to its largest |value|, floored at 1e-3.
+
+    The floor: BatchNorm biases start at 0 and move ~1e-6 in three steps, so a
+    1e-9 float-summation difference (1 vs 2 processes) would read as 1e-3
+    relative to them; the weights of the layers are 1e-2 .. 1.
+    """
     worst = 0.0
     for k, v in a.items():
         if v.is_floating_point():
-            scale = max(float(v.abs().max()), 1e-6)
+            scale = max(float(v.abs().max()), 1e-3)
             worst = max(worst, float((v - b[k]).abs().max()) / scale)
     return worst
 
