@@ -1,7 +1,8 @@
 """Atomic file output: write to a temporary sibling, then rename.
 
 A crash, Ctrl-C or failed verification never leaves a half-written artefact
-under the final name.
+under the final name. Also :func:`json_default`, the one ``json.dumps``
+fallback for numpy values and paths.
 """
 
 from __future__ import annotations
@@ -14,7 +15,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_path", "write_json_atomic", "write_text_atomic"]
+import numpy as np
+
+__all__ = ["atomic_path", "json_default", "write_json_atomic", "write_text_atomic"]
 
 
 @contextlib.contextmanager
@@ -49,3 +52,14 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
 def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> Path:
     """Write ``obj`` as indented JSON to ``path`` atomically and return the path."""
     return write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def json_default(value: Any) -> Any:
+    """``json.dumps(..., default=json_default)``: numpy scalars and arrays, paths."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")

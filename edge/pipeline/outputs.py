@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from edge.errors import BackendError
-from edge.io import atomic_path
+from edge.io import atomic_path, json_default
 
 __all__ = ["Display", "OutputWriter", "draw_overlay", "status_line"]
 
@@ -130,7 +130,7 @@ class OutputWriter:
                                        f"permissions of {self.mask_dir}")
             self.masks_written += 1
         if self._stats is not None:
-            self._stats.write(json.dumps(record, allow_nan=False, default=_json_default) + "\n")
+            self._stats.write(json.dumps(record, allow_nan=False, default=json_default) + "\n")
             self._stats.flush()
 
     def close(self) -> None:
@@ -147,14 +147,6 @@ class OutputWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
 class Display:

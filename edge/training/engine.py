@@ -46,8 +46,9 @@ from torch import nn
 from torch.utils.data import DataLoader, DistributedSampler
 
 from edge.config import ModelConfig, config_to_dict, load_model_config
+from edge.data.readers import open_dataset
 from edge.errors import ConfigError, InputError
-from edge.io import write_text_atomic
+from edge.io import json_default, write_text_atomic
 from edge.metrics import SegmentationMetrics
 from edge.models import build_model, model_metadata, read_checkpoint, save_checkpoint
 from edge.training.config import TrainConfig, cache_root, load_train_config, split_overrides
@@ -197,12 +198,6 @@ def validate(model: nn.Module, dataset: SegmentationDataset, *, batch_size: int,
                                     frames=len(dataset))
 
 
-def _open(path: str | os.PathLike[str], layout: str) -> Any:
-    from edge.data.readers import open_dataset
-
-    return open_dataset(path, layout)
-
-
 def _resolve_configs(setup: Any, overrides: Mapping[str, Any] | None,
                      resume_ckpt: dict | None) -> tuple[ModelConfig, TrainConfig]:
     model_over, train_over, _ = split_overrides(overrides)
@@ -241,16 +236,8 @@ class _Log:
         if not self.enabled:
             return
         with open(self.path, "a", encoding="utf-8") as fh:
-            fh.write(json.dumps(record, allow_nan=False, default=_plain) + "\n")
+            fh.write(json.dumps(record, allow_nan=False, default=json_default) + "\n")
             fh.flush()
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 def _finite(value: float) -> float | None:
@@ -297,8 +284,8 @@ def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None
     if cfg.class_weights and len(cfg.class_weights) != model_cfg.num_classes:
         raise ConfigError(f"class_weights: {len(cfg.class_weights)} weight(s) for "
                           f"{model_cfg.num_classes} classes; give one per class")
-    frames = _open(data, layout)                      # fail fast on bad data, before any work
-    val_frames = _open(val_data, layout) if val_data is not None else None
+    frames = open_dataset(data, layout)            # fail fast on bad data, before any work
+    val_frames = open_dataset(val_data, layout) if val_data is not None else None
     dev = _device(device)
     ctx = DistContext.from_env(dev.type)
     try:
