@@ -94,6 +94,14 @@ def _check_modality(predictor: Predictor, cfg: EvalConfig) -> None:
                          f"trained on {cfg.second_modality!r}")
 
 
+def _labelled(frame: Frame) -> Frame:
+    """The frame itself; an unlabelled frame is an InputError."""
+    if frame.label is None:
+        raise InputError(f"frame {frame.name!r} has no label; evaluation needs "
+                         f"ground truth (label/ or gt_image_2/)")
+    return frame
+
+
 def evaluate(model: str | os.PathLike[str] | Predictor,
              data: str | os.PathLike[str] | Sequence[Frame], *, layout: str = "auto",
              out_dir: str | os.PathLike[str] | None = None,
@@ -143,23 +151,16 @@ def evaluate(model: str | os.PathLike[str] | Predictor,
     overlay_paths: list[str] = []
     batch = predictor.fixed_batch or cfg.batch
 
-    if frames[indices[0]].label is None:                 # fail before the progress bar
-        raise InputError(f"frame {frames[indices[0]].name!r} has no label; evaluation needs "
-                         f"ground truth (label/ or gt_image_2/)")
     bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(indices), desc="edge-eval", unit="frame", file=sys.stderr)
     try:
         for start in range(0, len(indices), batch):
-            chunk = [frames[i] for i in indices[start:start + batch]]
-            bundles = []
-            for frame in chunk:
-                if frame.label is None:
-                    raise InputError(f"frame {frame.name!r} has no label; evaluation needs "
-                                     f"ground truth (label/ or gt_image_2/)")
-                bundles.append(frame_inputs(frame, meta, roll=cfg.roll, options=options))
+            chunk = [_labelled(frames[i]) for i in indices[start:start + batch]]
+            if progress and bar is None:                # after the first frames read fine
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(indices), desc="edge-eval", unit="frame", file=sys.stderr)
+            bundles = [frame_inputs(frame, meta, roll=cfg.roll, options=options)
+                       for frame in chunk]
             rgb = np.concatenate([b.feed["rgb"] for b in bundles])
             second = np.concatenate([b.feed["second"] for b in bundles])
             pad = batch - len(chunk) if predictor.fixed_batch else 0
@@ -168,18 +169,17 @@ def evaluate(model: str | os.PathLike[str] | Predictor,
                 second = np.concatenate([second, np.repeat(second[-1:], pad, axis=0)])
             probs = softmax(predictor.logits(rgb, second), axis=1)[: len(chunk)]
             for frame, bundle, p in zip(chunk, bundles, probs):
-                full = None
+                overlay = out is not None and len(overlay_paths) < cfg.overlays
+                full = to_source_resolution(p, *frame.shape) \
+                    if resolution == "source" or kitti is not None or overlay else None
                 if resolution == "network":
                     seg.update(p, bundle.label)
                 else:
-                    full = to_source_resolution(p, *frame.shape)
                     seg.update(full, frame.label)
                 if kitti is not None and road_index is not None:
-                    full = full if full is not None else to_source_resolution(p, *frame.shape)
                     calib = frames.calib(frame.name) if kitti.bev else None
                     kitti.update(full[road_index], frame.label, calib)
-                if out is not None and len(overlay_paths) < cfg.overlays:
-                    full = full if full is not None else to_source_resolution(p, *frame.shape)
+                if overlay:
                     path = write_overlay(out / "overlays" / f"{frame.name}.png", frame.rgb,
                                          class_map(full), frame.label)
                     overlay_paths.append(str(path))
