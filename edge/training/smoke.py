@@ -94,11 +94,7 @@ class SmokeRecipe:
                 raise ValueError("the train / val / test seed ranges overlap")
 
     def to_dict(self) -> dict[str, Any]:
-        return {"setup": self.setup, "model": dict(self.model), "train": dict(self.train),
-                "scene": dict(self.scene), "train_frames": self.train_frames,
-                "train_seed": self.train_seed, "val_frames": self.val_frames,
-                "val_seed": self.val_seed, "test_frames": self.test_frames,
-                "test_seed": self.test_seed}
+        return dataclasses.asdict(self)
 
     def key(self) -> str:
         """Hash of the recipe, the resolved configs it implies and the op / cache versions."""
