@@ -21,7 +21,8 @@ import platform
 import shutil
 import statistics
 import tempfile
-from collections.abc import Sequence
+import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,8 @@ from calibration.outputs import report_path
 from edge.errors import EdgeError
 from edge.io import write_json_atomic, write_text_atomic
 
-__all__ = ["compare_precisions", "find_checkpoint", "format_markdown", "write_report"]
+__all__ = ["compare_precisions", "find_checkpoint", "format_markdown", "round_robin_latency",
+           "write_report"]
 
 _WARMUP = 2
 
@@ -83,8 +85,15 @@ def _fp16_model(checkpoint: Path | None, form: str, meta: Any, workdir: Path,
     return path, None
 
 
-def _latency(paths: dict[str, Path], feed: dict[str, np.ndarray], threads: int | None,
-             iters: int) -> dict[str, dict[str, float]]:
+def round_robin_latency(paths: Mapping[str, Path], feed: dict[str, np.ndarray],
+                        threads: int | None, iters: int) -> dict[str, dict[str, float]]:
+    """Time ONNX models round-robin (one run of each in turn, ``iters`` rounds) on ``feed``.
+
+    Returns per key the wall time statistics of the runners' own timings (ms:
+    ``median``, ``p90``, ``mean``, ``min``, ``max``, ``runs``) and
+    ``cpu_median``, the median process CPU time of a run (all threads, ms),
+    which a shared machine's load inflates less than the wall time.
+    """
     from edge.runtime import OrtRunner
 
     runners = {k: OrtRunner(p, threads=threads) for k, p in paths.items()}
@@ -92,15 +101,19 @@ def _latency(paths: dict[str, Path], feed: dict[str, np.ndarray], threads: int |
         for _ in range(_WARMUP):
             runner.infer(feed)
         runner.timings_ms.clear()
+    cpu: dict[str, list[float]] = {k: [] for k in runners}
     for _ in range(iters):
-        for runner in runners.values():
+        for key, runner in runners.items():
+            c0 = time.process_time()
             runner.infer(feed)
+            cpu[key].append((time.process_time() - c0) * 1e3)
     out = {}
     for key, runner in runners.items():
         t = sorted(runner.timings_ms)
         out[key] = {"median": statistics.median(t), "p90": t[min(len(t) - 1,
                                                                  int(0.9 * len(t)))],
-                    "mean": statistics.fmean(t), "runs": len(t)}
+                    "mean": statistics.fmean(t), "min": t[0], "max": t[-1], "runs": len(t),
+                    "cpu_median": statistics.median(cpu[key])}
     return out
 
 
@@ -166,7 +179,7 @@ def compare_precisions(*, fp32: Path, int8: Path, form: str, frames: Sequence[An
         config = EvalConfig(threads=options.threads or 0, overlays=0)
         metrics = {k: evaluate(p, frames, config=config, progress=progress).metrics
                    for k, p in paths.items()}
-        latency = (_latency(paths, frame_inputs(frames[0], meta).feed, options.threads,
+        latency = (round_robin_latency(paths, frame_inputs(frames[0], meta).feed, options.threads,
                             options.latency_iters) if options.latency_iters else {})
         sizes = {k: _size_mb(p) for k, p in paths.items()}
     finally:

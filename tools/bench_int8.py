@@ -64,32 +64,9 @@ def _optimised_ops(path: Path, threads: int) -> collections.Counter:
                                    .graph.node)
 
 
-def _latency(paths: dict[str, Path], feed: dict, threads: int, iters: int
-             ) -> tuple[dict[str, list], dict[str, list]]:
-    """Wall times (the runners' own) and process CPU times (ms) of round-robin runs.
-
-    The CPU time (all threads of this process) is reported beside the wall
-    time because a shared machine's load inflates wall times unevenly.
-    """
-    from edge.runtime import OrtRunner
-
-    runners = {k: OrtRunner(p, threads=threads) for k, p in paths.items()}
-    cpu: dict[str, list] = {k: [] for k in runners}
-    for r in runners.values():
-        for _ in range(2):
-            r.infer(feed)
-        r.timings_ms.clear()
-    for _ in range(iters):
-        for k, r in runners.items():
-            c0 = time.process_time()
-            r.infer(feed)
-            cpu[k].append((time.process_time() - c0) * 1e3)
-    return ({k: sorted(r.timings_ms) for k, r in runners.items()},
-            {k: sorted(v) for k, v in cpu.items()})
-
-
 def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     from calibration.int8 import Int8Options, quantize_int8
+    from calibration.int8_report import round_robin_latency
     from edge.data.synthetic import SceneConfig, write_dataset
     from edge.metadata import ModelMetadata
     from edge.preprocess import frame_inputs
@@ -121,17 +98,15 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
 
     meta = ModelMetadata.from_props(read_model_header(fp32).metadata)
     feed = frame_inputs(open_dataset(data)[0], meta).feed
-    times, cpu = _latency(paths, feed, args.threads, args.iters)
-    base = times["fp32"][len(times["fp32"]) // 2]
-    cpu_base = cpu["fp32"][len(cpu["fp32"]) // 2]
+    latency = round_robin_latency(paths, feed, args.threads, args.iters)
+    base, cpu_base = latency["fp32"]["median"], latency["fp32"]["cpu_median"]
     rows = []
-    for name, t in times.items():
-        med = t[len(t) // 2]
-        cpu_med = cpu[name][len(cpu[name]) // 2]
+    for name, lat in latency.items():
+        med, cpu_med = lat["median"], lat["cpu_median"]
         ops = _optimised_ops(paths[name], args.threads)
         integer = sum(v for k, v in ops.items() if k.startswith(("QLinear", "QGemm",
                                                                   "ConvInteger", "MatMulInteger")))
-        rows.append({"variant": name, "median_ms": med, "min_ms": t[0], "max_ms": t[-1],
+        rows.append({"variant": name, "median_ms": med, "min_ms": lat["min"], "max_ms": lat["max"],
                      "speedup": base / med, "cpu_ms": cpu_med, "cpu_speedup": cpu_base / cpu_med,
                      "integer_ops": integer,
                      "float_conv": ops.get("Conv", 0) + ops.get("FusedConv", 0)
