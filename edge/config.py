@@ -57,6 +57,11 @@ class ModelConfig:
         family: ``rtfnet`` (two ResNet encoders, Sun et al. 2019) or
             ``fusenet`` (two VGG16-BN encoders, Hazirbas et al. 2016).
         depth: ResNet depth for ``rtfnet`` (18/34/50/101/152); 16 for ``fusenet``.
+        width: ResNet base width for ``rtfnet``: channels of the stem and
+            of layer1's 3x3 convs; the stages use ``width * (1, 2, 4, 8)``
+            (times 4 at the Bottleneck outputs). 64 is ResNet (and the paper);
+            a smaller width (a multiple of 8) is a thinner network with the
+            same layout, which only the CPU smoke setup uses. ``fusenet``: 64.
         fusion: fusion at ``fusion_points``: ``add``, ``concat`` (1x1 conv
             2C -> C), ``dfm`` (dynamic fusion module), ``depth_aware``
             (setup F). Points not listed use ``add``.
@@ -83,6 +88,7 @@ class ModelConfig:
     description: str = ""
     family: str = "rtfnet"
     depth: int = 50
+    width: int = 64
     fusion: str = "add"
     fusion_points: tuple[int, ...] = (1, 2, 3, 4, 5)
     num_classes: int = 3
@@ -109,16 +115,21 @@ class ModelConfig:
 
 def backbone_name(cfg: ModelConfig) -> str:
     """Human label of the network: ``RTFNet50``, ``RTFNet18``, ``FuseNet``."""
-    return "FuseNet" if cfg.family == "fusenet" else f"RTFNet{cfg.depth}"
+    if cfg.family == "fusenet":
+        return "FuseNet"
+    return f"RTFNet{cfg.depth}" + ("" if cfg.width == 64 else f"-w{cfg.width}")
 
 
-def fusion_channels(family: str, depth: int) -> tuple[int, ...]:
-    """Channels of the five fusion points of a family/depth (BRIEF §2)."""
+def fusion_channels(family: str, depth: int, width: int = 64) -> tuple[int, ...]:
+    """Channels of the five fusion points of a family/depth/base width (BRIEF §2).
+
+    RTFNet at width 64: ``(64, 256, 512, 1024, 2048)`` for ResNet-50/101/152,
+    ``(64, 64, 128, 256, 512)`` for ResNet-18/34; another width scales them.
+    """
     if family == "fusenet":
         return (64, 128, 256, 512, 512)
-    if depth >= 50:
-        return (64, 256, 512, 1024, 2048)
-    return (64, 64, 128, 256, 512)
+    e = 4 if depth >= 50 else 1
+    return (width, width * e, 2 * width * e, 4 * width * e, 8 * width * e)
 
 
 def _modality_tables() -> tuple[Mapping[str, int], Mapping[str, tuple[Any, Any]]]:
@@ -136,6 +147,12 @@ def _validate_model(cfg: ModelConfig) -> None:
     if cfg.family == "fusenet" and cfg.depth != 16:
         raise ConfigError(f"depth: FuseNet uses VGG16 encoders, so depth must be 16, "
                           f"got {cfg.depth}")
+    if cfg.family == "fusenet" and cfg.width != 64:
+        raise ConfigError(f"width: FuseNet's VGG16 encoders have a fixed width (64), "
+                          f"got {cfg.width}")
+    if cfg.width < 8 or cfg.width % 8:
+        raise ConfigError(f"width: {cfg.width} is not a positive multiple of 8; use 64 "
+                          f"(ResNet) or a smaller multiple of 8 for a thinner network")
     if cfg.fusion not in _FUSIONS:
         raise ConfigError(f"fusion: unknown fusion {cfg.fusion!r}; use one of "
                           f"{', '.join(_FUSIONS)}")
@@ -184,7 +201,7 @@ def _validate_model(cfg: ModelConfig) -> None:
         raise ConfigError(f"dfm_groups: must be 0 (one kernel per channel) or a positive "
                           f"group count, got {cfg.dfm_groups}")
     if cfg.fusion == "dfm" and cfg.dfm_groups:
-        chans = fusion_channels(cfg.family, cfg.depth)
+        chans = fusion_channels(cfg.family, cfg.depth, cfg.width)
         bad = [chans[p - 1] for p in cfg.fusion_points if chans[p - 1] % cfg.dfm_groups]
         if bad:
             raise ConfigError(f"dfm_groups: {cfg.dfm_groups} does not divide the channel "

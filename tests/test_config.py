@@ -46,6 +46,7 @@ def test_overrides_apply_in_order_file_then_set(tmp_path):
     ({"depth": "eighteen"}, "depth: expected an integer, got 'eighteen'"),
     ({"depth": 20}, "depth: 20 is not a ResNet depth"),
     ({"input_height": 300}, "input_height: 300 is not a positive multiple of 32.*288 or 320"),
+    ({"width": 12}, "width: 12 is not a positive multiple of 8"),
     ({"fusion": "mul"}, "fusion: unknown fusion 'mul'"),
     ({"fusion_points": [0, 6]}, "fusion_points"),
     ({"da_pool": "yes"}, "da_pool: expected true or false"),
@@ -77,6 +78,21 @@ def test_unknown_setup_and_unreadable_files(tmp_path):
 def test_fusenet_requires_vgg16_depth():
     with pytest.raises(ConfigError, match="depth must be 16"):
         load_model_config("fusenet", {"depth": 50})
+    with pytest.raises(ConfigError, match="width: FuseNet"):
+        load_model_config("fusenet", {"width": 32})
+
+
+def test_width_scales_the_fusion_channels_and_the_groups_must_divide_them():
+    from edge.config import backbone_name, fusion_channels
+
+    assert fusion_channels("rtfnet", 18) == (64, 64, 128, 256, 512)
+    assert fusion_channels("rtfnet", 18, 16) == (16, 16, 32, 64, 128)
+    assert fusion_channels("rtfnet", 50, 32) == (32, 128, 256, 512, 1024)
+    cfg = load_model_config("E", {"depth": 18, "width": 16})
+    assert backbone_name(cfg) == "RTFNet18-w16"
+    assert backbone_name(load_model_config("E")) == "RTFNet50"
+    with pytest.raises(ConfigError, match="dfm_groups: 32 does not divide.*16"):
+        load_model_config("E", {"depth": 18, "width": 16, "dfm_groups": 32})
 
 
 def test_apply_overrides_leaves_the_original_untouched():

@@ -87,24 +87,26 @@ class ResNet(nn.Module):
         block: :class:`BasicBlock` or :class:`Bottleneck`.
         layers: blocks per stage, e.g. ``(3, 4, 6, 3)`` for ResNet-50.
         in_channels: input channels of ``conv1``.
+        width: base width (64 is ResNet): stem channels; stage k has
+            ``width * 2**(k-1)`` planes.
 
     ``forward`` maps (N, in_channels, H, W) to the layer4 feature
-    (N, 512 * expansion, H/32, W/32).
+    (N, 8 * width * expansion, H/32, W/32).
     """
 
     def __init__(self, block: type[BasicBlock | Bottleneck], layers: tuple[int, ...],
-                 in_channels: int = 3) -> None:
+                 in_channels: int = 3, width: int = 64) -> None:
         super().__init__()
-        self.inplanes = 64
-        self.conv1 = nn.Conv2d(in_channels, 64, 7, stride=2, padding=3, bias=False)
-        self.bn1 = nn.BatchNorm2d(64)
+        self.inplanes = width
+        self.conv1 = nn.Conv2d(in_channels, width, 7, stride=2, padding=3, bias=False)
+        self.bn1 = nn.BatchNorm2d(width)
         self.relu = nn.ReLU(inplace=True)
         self.maxpool = nn.MaxPool2d(3, stride=2, padding=1)
-        self.layer1 = self._make_layer(block, 64, layers[0])
-        self.layer2 = self._make_layer(block, 128, layers[1], stride=2)
-        self.layer3 = self._make_layer(block, 256, layers[2], stride=2)
-        self.layer4 = self._make_layer(block, 512, layers[3], stride=2)
-        self.out_channels = 512 * block.expansion
+        self.layer1 = self._make_layer(block, width, layers[0])
+        self.layer2 = self._make_layer(block, 2 * width, layers[1], stride=2)
+        self.layer3 = self._make_layer(block, 4 * width, layers[2], stride=2)
+        self.layer4 = self._make_layer(block, 8 * width, layers[3], stride=2)
+        self.out_channels = 8 * width * block.expansion
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
@@ -137,8 +139,8 @@ _SPECS: dict[int, tuple[type[BasicBlock | Bottleneck], tuple[int, ...]]] = {
 }
 
 
-def resnet(depth: int, *, in_channels: int = 3) -> ResNet:
-    """Build a ResNet trunk of the given depth (18, 34, 50, 101 or 152).
+def resnet(depth: int, *, in_channels: int = 3, width: int = 64) -> ResNet:
+    """Build a ResNet trunk of the given depth (18, 34, 50, 101 or 152) and base width.
 
     Raises:
         ValueError: unsupported depth.
@@ -146,7 +148,7 @@ def resnet(depth: int, *, in_channels: int = 3) -> ResNet:
     if depth not in _SPECS:
         raise ValueError(f"ResNet depth must be one of {sorted(_SPECS)}, got {depth}")
     block, layers = _SPECS[depth]
-    return ResNet(block, layers, in_channels=in_channels)
+    return ResNet(block, layers, in_channels=in_channels, width=width)
 
 
 def load_torchvision_state_dict(model: ResNet, state_dict: Mapping[str, Tensor]) -> list[str]:

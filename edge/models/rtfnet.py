@@ -75,15 +75,15 @@ class RTFNet(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         self.config = cfg
-        rgb = resnet(cfg.depth, in_channels=3)
-        second = resnet(cfg.depth, in_channels=cfg.second_channels)
+        rgb = resnet(cfg.depth, in_channels=3, width=cfg.width)
+        second = resnet(cfg.depth, in_channels=cfg.second_channels, width=cfg.width)
         if cfg.second_channels == 1:
             second.conv1.weight.data = rgb.conv1.weight.data.mean(dim=1, keepdim=True).clone()
         for stream, net in (("rgb", rgb), ("thermal", second)):
             for part in ("conv1", "bn1", "relu", "maxpool", "layer1", "layer2", "layer3",
                          "layer4"):
                 setattr(self, f"encoder_{stream}_{part}", getattr(net, part))
-        chans = fusion_channels("rtfnet", cfg.depth)
+        chans = fusion_channels("rtfnet", cfg.depth, cfg.width)
         for point, c in enumerate(chans, start=1):
             kind = cfg.fusion if point in cfg.fusion_points else "add"
             setattr(self, f"fusion{point}", make_fusion(kind, c, cfg))

@@ -66,13 +66,18 @@ def load_backbone_weights(model: nn.Module, path: str | os.PathLike[str]) -> dic
         ``{"path", "depth", "dropped": [checkpoint keys not used]}``.
 
     Raises:
-        ConfigError: the model is not an RTFNet (FuseNet uses VGG16 encoders).
+        ConfigError: the model is not an RTFNet (FuseNet uses VGG16 encoders) or not
+            of ResNet width 64.
         InputError: unreadable file or a ResNet of another depth.
     """
     cfg = model.config
     if cfg.family != "rtfnet":
         raise ConfigError(f"--backbone-weights loads ResNet weights; setup {cfg.setup!r} "
                           f"has {cfg.family} encoders")
+    if cfg.width != 64:
+        raise ConfigError(f"--backbone-weights loads ImageNet ResNet weights (width 64); "
+                          f"this model has width {cfg.width}; drop the width key or the "
+                          f"weights")
     sd = read_state_dict(path, "backbone weights")
     dropped: list[str] = []
     for stream, channels in (("rgb", 3), ("thermal", cfg.second_channels)):

@@ -39,6 +39,21 @@ def test_output_stride_and_channels():
     assert y.shape == (1, 2048, 2, 3)
 
 
+@pytest.mark.parametrize("depth,width,channels", [(18, 16, [16, 16, 32, 64, 128]),
+                                                   (50, 8, [8, 32, 64, 128, 256])])
+def test_a_thinner_width_scales_every_stage(depth, width, channels):
+    """Stem, layer1..layer4 outputs: width x (1, e, 2e, 4e, 8e), the same strides."""
+    net = resnet(depth, width=width).eval()
+    x = torch.zeros(1, 3, 64, 96)
+    outs = [net.relu(net.bn1(net.conv1(x)))]
+    y = net.maxpool(outs[0])
+    for layer in (net.layer1, net.layer2, net.layer3, net.layer4):
+        y = layer(y)
+        outs.append(y)
+    assert [o.shape[1] for o in outs] == channels and net.out_channels == channels[-1]
+    assert [o.shape[2:] for o in outs] == [(32, 48), (16, 24), (8, 12), (4, 6), (2, 3)]
+
+
 def test_unknown_depth_is_named():
     with pytest.raises(ValueError, match="depth must be one of"):
         resnet(20)

@@ -46,6 +46,18 @@ def test_parameter_counts_match_the_official_network(depth, expected):
     assert abs(sum(p.numel() for p in model.parameters()) - expected) <= 0.1e6
 
 
+def test_a_thin_width_builds_dfm_at_the_scaled_channels():
+    """width 16: fusion points at 16..128 channels, decoder 128 -> ... -> 8 -> classes."""
+    model = _tiny("E", width=16, dfm_groups=8)
+    assert [getattr(model, f"fusion{p}").channels for p in range(1, 6)] == [16, 16, 32, 64, 128]
+    assert model.deconv1[0].conv1.in_channels == 128 and model.deconv5[1].conv3.out_channels == 3
+    with torch.no_grad():
+        assert model(torch.randn(1, 3, 64, 96), torch.randn(1, 1, 64, 96)).shape == (1, 3, 64, 96)
+    full = sum(p.numel() for p in _tiny("E", dfm_groups=8).parameters())
+    thin = sum(p.numel() for p in model.parameters())
+    assert 12 < full / thin < 20       # channels / 4: weights ~ / 16 (norms, biases less)
+
+
 def test_second_encoder_conv1_starts_from_the_rgb_channel_mean():
     model = build_model("A", depth=18, **TINY)
     torch.testing.assert_close(model.encoder_thermal_conv1.weight,

@@ -46,6 +46,8 @@ def test_backbone_of_another_depth_is_refused(imagenet18, tmp_path):
         load_backbone_weights(model, imagenet18[0])
     with pytest.raises(ConfigError, match="fusenet"):
         load_backbone_weights(build_model("fusenet"), imagenet18[0])
+    with pytest.raises(ConfigError, match="width 16"):
+        load_backbone_weights(build_model("E", **TINY, width=16), imagenet18[0])
 
 
 def test_official_checkpoint_into_a_dfm_setup(tmp_path):
