@@ -15,8 +15,9 @@ from edge.config import parse_set_args
 EPILOG = """\
 Writes RUN_DIR/config.yaml (resolved model + train config), log.jsonl (one JSON record per
 epoch: loss, lr, validation metrics), last.pt and best.pt (best validation mIoU; both
-resumable with --resume). --set takes any ModelConfig key (depth, dfm_groups,
-input_height, second_modality ...) or TrainConfig key (lr, momentum, weight_decay,
+resumable with --resume) and, at the end, curve.png (loss and validation IoU per epoch).
+--set takes any ModelConfig key (depth, width, dfm_groups, input_height,
+second_modality ...) or TrainConfig key (lr, momentum, weight_decay,
 lr_decay, optimizer, epochs, batch_size, crop, flip, class_weights, freeze_bn,
 val_fraction, train_list, val_list, cache, delta, roll, log_every ...).
 
@@ -92,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
                    "best": str(result.best) if result.best else None,
                    "epochs": last.get("epoch"), "train_loss": last.get("train_loss"),
                    "val": last.get("val"), "world_size": result.world_size,
+                   "curve": str(result.curve) if result.curve else None,
                    "seconds": round(result.seconds, 2)}
         if args.json:
             json.dump(summary, sys.stdout, indent=2)

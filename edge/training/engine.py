@@ -22,7 +22,9 @@ Run folder: ``config.yaml`` (resolved model and train configs, data,
 initialisation, world size; written atomically at the start),
 ``log.jsonl`` (one JSON object per line: ``{"event": "epoch", ...}`` and,
 with ``log_every``, ``{"event": "step", ...}``; an append-only log whose
-every record is one complete line), ``last.pt``, ``best.pt``.
+every record is one complete line), ``last.pt``, ``best.pt`` and, at the
+end, ``curve.png`` (training loss and validation IoU per epoch; needs
+matplotlib, the ``[plot]`` extra).
 """
 
 from __future__ import annotations
@@ -45,13 +47,14 @@ import yaml
 from torch import nn
 from torch.utils.data import DataLoader, DistributedSampler
 
-from edge.config import ModelConfig, config_to_dict, load_model_config
+from edge.config import ModelConfig, backbone_name, config_to_dict, load_model_config
 from edge.data.readers import open_dataset
 from edge.errors import ConfigError, InputError
 from edge.io import json_default, write_text_atomic
 from edge.metrics import SegmentationMetrics
 from edge.models import build_model, model_metadata, read_checkpoint, save_checkpoint
 from edge.training.config import TrainConfig, cache_root, load_train_config, split_overrides
+from edge.training.curve import plot_training_curve
 from edge.training.dataset import Augment, SegmentationDataset
 from edge.training.init import load_backbone_weights, load_init_checkpoint, shift_output_bias
 from edge.training.splits import read_name_list, split_indices
@@ -73,6 +76,8 @@ class TrainResult:
         world_size: number of processes.
         init: what the initialisation loaded (backbone / official checkpoint / resume).
         seconds: wall time of the training loop.
+        curve: ``curve.png`` (loss and validation IoU per epoch), or None
+            without matplotlib and on ranks > 0.
     """
 
     run_dir: Path
@@ -83,6 +88,7 @@ class TrainResult:
     world_size: int
     init: dict[str, Any]
     seconds: float
+    curve: Path | None = None
 
 
 @dataclasses.dataclass
@@ -491,10 +497,16 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
                       f"{shown} ({record['seconds']:.1f} s)", file=sys.stderr)
         history.append(record)
         ctx.barrier()
+    seconds = time.perf_counter() - t_start
+    curve = None
+    if ctx.main:
+        curve = plot_training_curve(history, out_dir / "curve.png",
+                                    title=f"{model_cfg.setup} ({backbone_name(model_cfg)}), "
+                                          f"{len(train_ds)} training frames")
     return TrainResult(run_dir=out_dir, last=last_path,
                        best=best_path if best_miou > -math.inf else None,
                        history=history, step_losses=step_losses, world_size=ctx.world_size,
-                       init=init, seconds=time.perf_counter() - t_start)
+                       init=init, seconds=seconds, curve=curve)
 
 
 def _publish_copy(source: Path, dest: Path) -> None:

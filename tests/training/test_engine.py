@@ -49,7 +49,9 @@ def test_run_folder_resume_and_validation(data, tmp_path):
     run = tmp_path / "run"
     first = train("E", train_dir, val_data=val_dir, out_dir=run, overrides=over,
                   device="cpu", progress=False)
-    assert {p.name for p in run.iterdir()} >= {"config.yaml", "log.jsonl", "last.pt"}
+    assert {p.name for p in run.iterdir()} >= {"config.yaml", "log.jsonl", "last.pt",
+                                               "curve.png"}
+    assert first.curve == run / "curve.png"
     resolved = yaml.safe_load((run / "config.yaml").read_text())
     assert resolved["model"]["depth"] == 18 and resolved["train"]["epochs"] == 1
     assert resolved["train"]["lr"] == 0.01 and resolved["data"]["val_frames"] == 3
