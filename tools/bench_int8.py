@@ -120,6 +120,7 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
 
 def bench_accuracy(args: argparse.Namespace, work: Path) -> dict:
     from calibration.int8 import Int8Options, quantize_int8
+    from edge.config import backbone_name, load_model_config
     from edge.training.smoke import cached_smoke_model
 
     smoke = cached_smoke_model(progress=True)
@@ -127,7 +128,9 @@ def bench_accuracy(args: argparse.Namespace, work: Path) -> dict:
                         Int8Options(frames=32, threads=args.threads,
                                     latency_iters=args.iters),
                         eval_data=smoke.test_dir, checkpoint=smoke.checkpoint)
-    return res.report
+    cfg = load_model_config(smoke.recipe["setup"], smoke.recipe["model"])
+    return {**res.report, "model": f"{cfg.setup}, {backbone_name(cfg)}, "
+                                   f"{cfg.input_height}x{cfg.input_width}"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -179,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.skip_accuracy:
             report = bench_accuracy(args, work)
             out["accuracy"] = report
-            print(f"\n## accuracy: smoke model (E, RTFNet-18, 64x96), {report['frames']} "
+            print(f"\n## accuracy: smoke model ({report['model']}), {report['frames']} "
                   f"held-out synthetic scenes\n")
             print("| precision | mIoU % | delta | latency ms | speed-up |")
             print("|---|---|---|---|---|")

@@ -17,9 +17,9 @@ Writes RUN_DIR/config.yaml (resolved model + train config), log.jsonl (one JSON 
 epoch: loss, lr, validation metrics), last.pt and best.pt (best validation mIoU; both
 resumable with --resume) and, at the end, curve.png (loss and validation IoU per epoch).
 --set takes any ModelConfig key (depth, width, dfm_groups, input_height,
-second_modality ...) or TrainConfig key (lr, momentum, weight_decay,
-lr_decay, optimizer, epochs, batch_size, crop, flip, class_weights, freeze_bn,
-val_fraction, train_list, val_list, cache, delta, roll, log_every ...).
+second_modality ...) or TrainConfig key (lr, momentum, weight_decay, lr_decay,
+warmup_steps, optimizer, epochs, batch_size, crop, flip, class_weights, freeze_bn,
+head_bias, val_fraction, train_list, val_list, cache, delta, roll, log_every ...).
 
 examples:
   edge-train --setup E --data data/gmrp_train --val-data data/gmrp_val --out runs/e \\

@@ -33,6 +33,11 @@ class TrainConfig:
         momentum: SGD momentum (AdamW: beta1).
         weight_decay: L2 weight decay (AdamW: decoupled decay).
         lr_decay: ExponentialLR gamma, applied once per epoch.
+        warmup_steps: linear learning-rate warm-up over the first N optimiser
+            steps (step k uses ``lr * k / N`` of the scheduled rate); 0 = off,
+            as in the paper. From random weights with AdamW it keeps the first
+            large, sign-like updates from driving output units of RTFNet's
+            final ReLU dead.
         optimizer: ``sgd`` (the paper's) or ``adamw``.
         epochs: epochs to train (the total, counting those of a resumed run).
         batch_size: samples per step **per process** (global batch =
@@ -72,6 +77,7 @@ class TrainConfig:
     momentum: float = 0.9
     weight_decay: float = 5e-4
     lr_decay: float = 0.95
+    warmup_steps: int = 0
     optimizer: str = "sgd"
     epochs: int = 100
     batch_size: int = 2
@@ -105,6 +111,9 @@ class TrainConfig:
         if not 0 < self.lr_decay <= 1:
             raise ConfigError(f"lr_decay: the per-epoch factor must be in (0, 1], got "
                               f"{self.lr_decay}")
+        if self.warmup_steps < 0:
+            raise ConfigError(f"warmup_steps: must be >= 0 (0 = no warm-up), got "
+                              f"{self.warmup_steps}")
         if self.optimizer not in OPTIMIZERS:
             raise ConfigError(f"optimizer: {self.optimizer!r} is not one of "
                               f"{', '.join(OPTIMIZERS)}")

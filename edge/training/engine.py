@@ -29,13 +29,14 @@ matplotlib, the ``[plot]`` extra).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +175,28 @@ def _optimizer(params: Any, cfg: TrainConfig) -> torch.optim.Optimizer:
                                  weight_decay=cfg.weight_decay)
     return torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum,
                            weight_decay=cfg.weight_decay)
+
+
+@contextlib.contextmanager
+def _warmup(optimizer: torch.optim.Optimizer, step: int, warmup_steps: int) -> Iterator[None]:
+    """Scale the scheduled lr by ``(step + 1) / warmup_steps`` for one optimiser step.
+
+    ``step`` counts the steps taken before this one (0-based, across epochs and
+    resumes). The scheduler's own rate is restored afterwards, so ExponentialLR
+    (chained, it multiplies the stored rate) and the checkpoints never see
+    the warm-up factor.
+    """
+    if step >= warmup_steps:
+        yield
+        return
+    scheduled = [group["lr"] for group in optimizer.param_groups]
+    for group, lr in zip(optimizer.param_groups, scheduled):
+        group["lr"] = lr * (step + 1) / warmup_steps
+    try:
+        yield
+    finally:
+        for group, lr in zip(optimizer.param_groups, scheduled):
+            group["lr"] = lr
 
 
 def validate(model: nn.Module, dataset: SegmentationDataset, *, batch_size: int,
@@ -445,7 +468,8 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
             loss = F.cross_entropy(net(rgb, second), label, weight=weights, ignore_index=255)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            optimizer.step()
+            with _warmup(optimizer, global_step, cfg.warmup_steps):
+                optimizer.step()
             value = ctx.mean(loss)
             if not math.isfinite(value):
                 raise ConfigError(f"the loss became {value} at epoch {epoch + 1}, step "

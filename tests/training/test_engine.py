@@ -12,7 +12,7 @@ import torch
 import yaml
 
 from edge.evaluation import EvalConfig, evaluate
-from edge.models import read_checkpoint
+from edge.models import build_model, read_checkpoint
 from edge.training import train
 from tests.helpers.training_data import TINY_TRAIN_MODEL, write_tiny_dataset
 
@@ -105,3 +105,32 @@ def test_ddp_two_gloo_processes_match_one_process_with_doubled_batch(tmp_path):
     # the steps really moved the weights (so equal weights are not trivially equal)
     torch.manual_seed(0)
     assert one.step_losses[0] != one.step_losses[-1]
+
+
+def test_warmup_scales_each_step_and_restores_the_scheduled_rate():
+    from edge.training.engine import _warmup
+
+    opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=0.1)
+    seen = []
+    for step in range(6):
+        with _warmup(opt, step, 4):
+            seen.append(opt.param_groups[0]["lr"])
+        assert opt.param_groups[0]["lr"] == 0.1
+    assert seen == pytest.approx([0.025, 0.05, 0.075, 0.1, 0.1, 0.1])
+
+
+def test_a_long_warmup_leaves_the_first_steps_almost_still(data, tmp_path):
+    """warmup_steps 1e7: two steps at lr * 1e-7 and 2e-7 barely move the weights."""
+    train_dir, _ = data
+    over = {**TINY_TRAIN_MODEL, "batch_size": 3, "cache_dir": str(tmp_path / "cache"),
+            "epochs": 1, "flip": False, "crop": 0.0, "optimizer": "sgd", "lr": 0.5}
+    moved = {}
+    for warmup in (0, 10_000_000):
+        run = train("E", train_dir, out_dir=tmp_path / f"w{warmup}",
+                    overrides={**over, "warmup_steps": warmup}, device="cpu", progress=False)
+        torch.manual_seed(0)                  # the engine's seeding: the initial weights
+        init = build_model("E", **TINY_TRAIN_MODEL).state_dict()
+        after = _weights(run.last)
+        moved[warmup] = max(float((after[k] - init[k]).abs().max()) for k in init
+                            if k.endswith("conv1.weight"))
+    assert moved[0] > 1e-3 and moved[10_000_000] < 1e-6
