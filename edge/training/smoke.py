@@ -39,9 +39,10 @@ few minutes of CPU demand it, and says so:
   every second epoch, horizontal flip only (the paper's crop slows the
   first few hundred steps down).
 
-Measured (2 cores): ~125 s of training (480 steps), ~140 s for the whole
-build; held-out drivable / anomaly IoU 86.8 / 57.8 % (seed 0), 86.0 / 54.6
-(seed 1), 88.8 / 60.3 (seed 2). ``smoke.json`` holds the figures of a build.
+Measured (2 cores, 2 threads): 117 s of training (480 steps), 130 s for the
+whole build; held-out drivable / anomaly IoU 84.6 / 49.4 %. Seeds 0, 1, 2
+built side by side at 1 thread each: 86.8 / 57.8, 86.0 / 54.6, 88.8 / 60.3.
+``smoke.json`` holds the figures of a build.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ def test_recipe_trains_its_epochs_on_disjoint_seeds(smoke_model):
 def test_held_out_iou(smoke_model):
     """IoU on the test scenes, which neither trained nor picked the epoch: the issue's bars.
 
-    The recipe measures 86-89 / 55-60 over three seeds (edge/training/smoke.py;
+    The recipe measures 85-89 / 49-60 over four builds (edge/training/smoke.py;
     CPU training is not bit-reproducible, builds differ by a few points). A network that learns
     no anomaly scores 0 here, one that predicts no road ~0.
     """
