@@ -21,7 +21,6 @@ import logging
 import os
 import platform
 import shutil
-import statistics
 import tempfile
 import time
 import warnings
@@ -38,6 +37,7 @@ from edge.config import apply_overrides, config_to_dict
 from edge.errors import ConfigError, ExportError
 from edge.io import write_json_atomic
 from edge.models import build_model, load_checkpoint, model_metadata
+from edge.timing import median_ms
 from export.dynamic_channelwise import DOMAIN, register_schema, translation
 from export.forms import validate_options
 from export.tensorrt_check import check_tensorrt
@@ -163,16 +163,6 @@ def _save(proto: onnx.ModelProto, path: Path) -> None:
 
 def _ort_feed_run(session, feed: Mapping[str, np.ndarray]) -> np.ndarray:
     return session.run(["logits"], dict(feed))[0]
-
-
-def _time(fn, iters: int) -> float:
-    fn()
-    times = []
-    for _ in range(iters):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
 
 
 def _synthetic_feeds(model: nn.Module, height: int, width: int) -> list[dict[str, np.ndarray]]:
@@ -335,8 +325,8 @@ def _verify_and_time(model: nn.Module, onnx_path: Path, *, fp16: bool, batch: in
         feed = feeds[0][1]
         x = (torch.from_numpy(feed["rgb"]), torch.from_numpy(feed["second"]))
         with torch.inference_mode():
-            latency["torch_ms"] = _time(lambda: model(*x), latency_iters)
-        latency["ort_ms"] = _time(lambda: _ort_feed_run(session, feed), latency_iters)
+            latency["torch_ms"] = median_ms(lambda: model(*x), latency_iters)
+        latency["ort_ms"] = median_ms(lambda: _ort_feed_run(session, feed), latency_iters)
     return report, latency
 
 

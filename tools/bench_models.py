@@ -31,20 +31,10 @@ import kernels  # noqa: E402
 from edge.config import SETUP_NAMES, parse_set_args  # noqa: E402
 from edge.models import build_model  # noqa: E402
 from edge.models.counting import count_forward  # noqa: E402
+from edge.timing import median_ms  # noqa: E402
 from tests.helpers.dcconv_reference import dynamic_channelwise_conv_unfold  # noqa: E402
 
 SHAPES = [(64, 160, 240), (256, 80, 120), (512, 40, 60), (1024, 20, 30), (2048, 10, 15)]
-
-
-def _median_ms(fn, iters: int, warmup: int) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(iters):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
 
 
 def bench_setups(names: list[str], height: int, width: int, iters: int, warmup: int,
@@ -101,9 +91,9 @@ def bench_op(iters: int, warmup: int) -> None:
             x = torch.randn(1, c, h, w)
             wt = torch.randn(1, g * 9, h, w)
             with torch.inference_mode():
-                s = _median_ms(lambda x=x, wt=wt: kernels.dynamic_channelwise_conv(x, wt),
+                s = median_ms(lambda x=x, wt=wt: kernels.dynamic_channelwise_conv(x, wt),
                                iters, warmup)
-                u = _median_ms(lambda x=x, wt=wt: dynamic_channelwise_conv_unfold(x, wt),
+                u = median_ms(lambda x=x, wt=wt: dynamic_channelwise_conv_unfold(x, wt),
                                iters, warmup)
             tot_s, tot_u, worst = tot_s + s, tot_u + u, min(worst, u / s)
             print(f"| {c}x{h}x{w} | {g} | {s:.2f} | {u:.2f} | {u / s:.1f}x |")

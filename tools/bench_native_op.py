@@ -26,9 +26,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -41,6 +39,7 @@ from onnx import TensorProto, helper, numpy_helper
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from edge.timing import median_ms  # noqa: E402
 from kernels.native import custom_op_library  # noqa: E402
 
 SHAPES: list[tuple[int, int, int]] = [
@@ -183,17 +182,6 @@ def im2col_model(n: int, c: int, h: int, w: int, g: int, k: int, d: int) -> byte
 # --- timing ----------------------------------------------------------------------------------
 
 
-def _median_ms(fn: Callable[[], object], runs: int, warmup: int) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e3
-
-
 def _ort_runner(model: bytes, x: np.ndarray, w: np.ndarray, threads: int,
                 library: Path | None) -> tuple[Callable[[], object], np.ndarray]:
     options = ort.SessionOptions()
@@ -229,12 +217,12 @@ def bench_shape(c: int, h: int, w: int, g: int, threads: int, runs: int, warmup:
     }
     for name, (model, lib) in builders.items():
         run, out = _ort_runner(model, x, wt, threads, lib)
-        results[name] = _median_ms(run, runs, warmup)
+        results[name] = median_ms(run, runs, warmup)
         outputs[name] = out.copy()
     xt, wtt = torch.from_numpy(x), torch.from_numpy(wt)
     with torch.inference_mode():
         for name, fn in (("torch-unfold", torch_unfold), ("torch-slices", torch_slices)):
-            results[name] = _median_ms(lambda fn=fn: fn(xt, wtt, K, DILATION), runs, warmup)
+            results[name] = median_ms(lambda fn=fn: fn(xt, wtt, K, DILATION), runs, warmup)
             outputs[name] = fn(xt, wtt, K, DILATION).numpy()
     scale = max(1.0, float(np.abs(outputs["torch-unfold"]).max()))
     for name, out in outputs.items():

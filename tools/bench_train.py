@@ -12,25 +12,13 @@ its ~3 minute budget on a given CPU: epochs x steps x ms/step.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import torch
 import torch.nn.functional as F
 
 from edge.models import build_model
+from edge.timing import median_ms
 from edge.training.smoke import SMOKE_RECIPE
-
-
-def _time(fn, warmup: int, iters: int) -> float:
-    for _ in range(warmup):
-        fn()
-    samples = []
-    for _ in range(iters):
-        t0 = time.perf_counter()
-        fn()
-        samples.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(samples)
 
 
 def _bench(setup: str, args: argparse.Namespace, tiny: dict) -> tuple[float, float]:
@@ -49,10 +37,10 @@ def _bench(setup: str, args: argparse.Namespace, tiny: dict) -> tuple[float, flo
         opt.step()
 
     model.train()
-    train_ms = _time(step, args.warmup, args.iters)
+    train_ms = median_ms(step, args.iters, args.warmup)
     model.eval()
     with torch.inference_mode():
-        eval_ms = _time(lambda: model(rgb[:1], second[:1]), args.warmup, args.iters)
+        eval_ms = median_ms(lambda: model(rgb[:1], second[:1]), args.iters, args.warmup)
     return train_ms, eval_ms
 
 

@@ -15,14 +15,14 @@ _COLOURS = {"miou": "black", "drivable": "#00a846", "anomaly": "#e61e1e"}
 
 
 def curve_rows(history: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per epoch record of ``log.jsonl``: epoch, train_loss, lr, and, for the
+    """One row per epoch record of ``log.jsonl``: epoch, train_loss, best, and, for the
     validated epochs, val mIoU and each class's IoU (percent); None where not validated."""
     rows = []
     for record in history:
         val = record.get("val") or {}
         classes = val.get("classes") or {}
         rows.append({"epoch": int(record["epoch"]), "train_loss": record.get("train_loss"),
-                     "lr": record.get("lr"), "miou": val.get("miou"),
+                     "miou": val.get("miou"),
                      **{f"iou_{name}": (c or {}).get("iou") for name, c in classes.items()},
                      "best": bool(record.get("best"))})
     return rows
