@@ -61,7 +61,7 @@ class ModelConfig:
             of layer1's 3x3 convs; the stages use ``width * (1, 2, 4, 8)``
             (times 4 at the Bottleneck outputs). 64 is ResNet (and the paper);
             a smaller width (a multiple of 8) is a thinner network with the
-            same layout for quick CPU experiments. ``fusenet``: 64.
+            same layout, which only the CPU smoke setup uses. ``fusenet``: 64.
         fusion: fusion at ``fusion_points``: ``add``, ``concat`` (1x1 conv
             2C -> C), ``dfm`` (dynamic fusion module), ``depth_aware``
             (setup F). Points not listed use ``add``.

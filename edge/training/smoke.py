@@ -12,22 +12,42 @@ exports the best checkpoint to the custom-form ONNX model
 The smoke recipe (:data:`SMOKE_RECIPE`) deviates from the paper where a
 few minutes of CPU demand it, and says so:
 
-- setup E at RTFNet-18 with DFM kernels shared by 8 groups, 64 x 96 input,
-  T-Disp (delta 30 px), trained from scratch (no ImageNet weights);
-- scenes rendered at 128 x 192 (the network input is their 2x reduction:
-  the DT fits the road on 4x the pixels) with 0.1 px disparity noise, 5 %
-  invalid pixels and 2-6 anomalies 1.2-4 m ahead: at 64 x 96 with the
-  generator's defaults (0.5 px noise, 20 % holes, anomalies up to 7.6 m)
-  an anomaly is a few pixels whose T-Disp departs from the road by less
-  than the noise, and nothing learns it in a few minutes;
-- AdamW (lr 2e-3, weight decay 1e-4) instead of SGD 0.01: from random
+- setup E at RTFNet-18 of base width 16 (ResNet's layout with a quarter of
+  its channels: fusion points of 16, 16, 32, 64, 128 channels, 2.0 M
+  parameters instead of 32 M) with DFM kernels shared by 8 groups, T-Disp
+  (delta 30 px), trained from scratch (no ImageNet weights), at 128 x 192,
+  the scenes' own size. RTFNet has no skip connections: everything the
+  decoder paints passes through the 1/32 bottleneck, which at 64 x 96 is
+  2 x 3 cells; there the full-width network reached 74 % drivable / 24 %
+  anomaly IoU in three minutes. At 128 x 192 (4 x 6 cells) the thin network
+  costs ~0.6x the time per step of that one;
+- scenes with 0.1 px disparity noise, 5 % invalid pixels and 2-6 anomalies
+  1.2-4 m ahead: with the generator's defaults (0.5 px noise, 20 % holes,
+  anomalies up to 7.6 m) a far anomaly is a few pixels whose T-Disp departs
+  from the road's by about the noise, and when the anomaly class starts to
+  learn varies from epoch 8 to 16 with the seed (held-out anomaly IoU
+  24-45 % in the budget);
+- AdamW (lr 4e-3, weight decay 1e-4) instead of SGD 0.01: from random
   weights SGD lets the rare anomaly logit die behind RTFNet's final ReLU;
-- cross-entropy class weights (1, 1, 3): anomalies are ~5 % of the pixels;
-- ExponentialLR 0.9 per epoch, batch 8, 14 epochs, horizontal flip only
-  (the paper's crop slows the first few hundred steps down).
+  a 100-step linear warm-up and ``head_bias`` 1.0 (the output BatchNorm
+  bias starts at +1) keep AdamW's first updates from killing output units
+  of that ReLU: without them some seeds lose one of the four positions of
+  the last stride-2 transposed convolution for the road class (drivable
+  IoU stuck at ~70 %: a checkerboard of misses) or the anomaly class;
+- cross-entropy class weights (1, 1, 5): anomalies are ~5 % of the pixels;
+- ExponentialLR 0.9 per epoch, batch 8, 24 epochs of 24 steps, validation
+  every second epoch, horizontal flip only (the paper's crop slows the
+  first few hundred steps down). The held-out IoU is still rising after 20
+  epochs: at 20, seed 0 stood at 75.5 / 41.3 %.
 
-Measured (2 cores): 170-180 s of training, held-out drivable IoU 74-75 %
-and anomaly IoU 24-26 % (``smoke.json`` holds the figures of a build).
+Measured (2 cores, 2 threads): 137-156 s of training (576 steps; ~5.5 s an
+epoch), ~150-170 s for the whole build; held-out drivable / anomaly IoU for
+seeds 0, 1, 2, 3: 86.1 / 51.1, 86.2 / 53.5, 89.4 / 61.2, 82.5 / 43.3 %
+(seed 0 is the recipe's). A build is bit-reproducible at a given thread
+count (a local build and the clean-clone CI build gave identical figures);
+another thread count sums in another order and gives another model (at 1
+thread and 20 epochs seeds 0-2 gave 86.0-88.8 / 54.6-60.3 %). ``smoke.json``
+holds the figures of a build.
 """
 
 from __future__ import annotations
@@ -70,12 +90,13 @@ class SmokeRecipe:
 
     setup: str = "E"
     model: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {
-        "depth": 18, "dfm_groups": 8, "input_height": 64, "input_width": 96,
+        "depth": 18, "width": 16, "dfm_groups": 8, "input_height": 128, "input_width": 192,
         "second_modality": "tdisp"})
     train: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {
-        "optimizer": "adamw", "lr": 2e-3, "weight_decay": 1e-4, "momentum": 0.9,
-        "lr_decay": 0.9, "epochs": 14, "batch_size": 8, "crop": 0.0, "flip": True,
-        "class_weights": [1.0, 1.0, 3.0], "seed": 0, "delta": 30.0, "val_every": 1})
+        "optimizer": "adamw", "lr": 4e-3, "weight_decay": 1e-4, "momentum": 0.9,
+        "lr_decay": 0.9, "epochs": 24, "batch_size": 8, "crop": 0.0, "flip": True,
+        "class_weights": [1.0, 1.0, 5.0], "warmup_steps": 100, "head_bias": 1.0,
+        "seed": 0, "delta": 30.0, "val_every": 2})
     scene: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {
         "height": 128, "width": 192, "disparity_noise": 0.1, "invalid_fraction": 0.05,
         "anomaly_distance": [1.2, 4.0], "anomalies": [2, 6]})

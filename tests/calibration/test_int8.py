@@ -71,9 +71,12 @@ def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
         x, w = (producer[i] for i in node.input)
         assert x.op_type == "DequantizeLinear"
         # the kernels W come from the generator's last conv, kept float (CPU rule), whose
-        # own input is dequantised
+        # own input is dequantised, or float where the automatic exclusion kept the whole
+        # generator float (which level it picks depends on the trained weights)
         assert w.op_type == "Conv" and w.name in float_nodes
-        assert producer[w.input[0]].op_type == "DequantizeLinear"
+        feeder = producer[w.input[0]]
+        assert feeder.op_type == "DequantizeLinear" or (
+            "generators" in info["exclusion"] and feeder.name in float_nodes)
         # the float output is quantised again (QuantizeLinear) or reshaped first; never
         # read as an integer tensor
         consumers = {u.op_type for u in users[node.output[0]]}

@@ -26,16 +26,15 @@ def test_recipe_trains_its_epochs_on_disjoint_seeds(smoke_model):
 
 
 def test_held_out_iou(smoke_model):
-    """IoU on the test scenes, which neither trained nor picked the epoch.
+    """IoU on the test scenes, which neither trained nor picked the epoch: the issue's bars.
 
-    The issue asks for 80 / 30; the recipe measures 74-75 / 24-26 (see
-    edge/training/smoke.py; CPU training is not bit-reproducible, builds
-    differ by ~2 points), so the bounds sit below that. A network that
-    learns no anomaly scores 0 here, one that predicts no road ~0.
+    The recipe measures 82.5-89.4 / 43.3-61.2 over seeds 0-3 at 2 threads, 86.1 / 51.1 for
+    its own seed 0 (edge/training/smoke.py; a build is bit-reproducible at a given thread
+    count). A network that learns no anomaly scores 0 here, one that predicts no road ~0.
     """
     classes = smoke_model.metrics["classes"]
-    assert classes["drivable"]["iou"] >= 65.0
-    assert classes["anomaly"]["iou"] >= 15.0
+    assert classes["drivable"]["iou"] >= 80.0
+    assert classes["anomaly"]["iou"] >= 30.0
     # the loss went down and validation improved over the run
     first, last = smoke_model.history[0], smoke_model.history[-1]
     assert last["train_loss"] < 0.7 * first["train_loss"]
