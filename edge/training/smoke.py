@@ -40,11 +40,12 @@ few minutes of CPU demand it, and says so:
   first few hundred steps down). The held-out IoU is still rising after 20
   epochs: at 20, seed 0 stood at 75.5 / 41.3 %.
 
-Measured (2 cores, 2 threads): 137-156 s of training (576 steps; ~5.5 s an
-epoch), ~150-170 s for the whole build; held-out drivable / anomaly IoU for
-seeds 0, 1, 2, 3: 86.1 / 51.1, 86.2 / 53.5, 89.4 / 61.2, 82.5 / 43.3 %
-(seed 0 is the recipe's). A build is bit-reproducible at a given thread
-count (a local build and the clean-clone CI build gave identical figures);
+Measured (2 shared cores, 2 threads): 137-165 s of training (576 steps;
+4.8-6.5 s an epoch with the machine's load), ~160 s for the whole build;
+held-out drivable / anomaly IoU for seeds 0-5: 86.1 / 51.1, 86.2 / 53.5,
+89.4 / 61.2, 82.5 / 43.3, 86.9 / 52.6, 86.8 / 52.3 % (seed 0 is the
+recipe's). A build is bit-reproducible at a given thread count (a local
+build and the clean-clone CI build gave identical figures);
 another thread count sums in another order and gives another model (at 1
 thread and 20 epochs seeds 0-2 gave 86.0-88.8 / 54.6-60.3 %). ``smoke.json``
 holds the figures of a build.
