@@ -27,7 +27,7 @@ few minutes of CPU demand it, and says so:
   from the road's by about the noise, and when the anomaly class starts to
   learn varies from epoch 8 to 16 with the seed (held-out anomaly IoU
   24-45 % in the budget);
-- AdamW (lr 4e-3, weight decay 1e-4) instead of SGD 0.01: from random
+- AdamW (lr 6e-3, weight decay 1e-4) instead of SGD 0.01: from random
   weights SGD lets the rare anomaly logit die behind RTFNet's final ReLU;
   a 100-step linear warm-up and ``head_bias`` 1.0 (the output BatchNorm
   bias starts at +1) keep AdamW's first updates from killing output units
@@ -35,20 +35,21 @@ few minutes of CPU demand it, and says so:
   the last stride-2 transposed convolution for the road class (drivable
   IoU stuck at ~70 %: a checkerboard of misses) or the anomaly class;
 - cross-entropy class weights (1, 1, 5): anomalies are ~5 % of the pixels;
-- ExponentialLR 0.9 per epoch, batch 8, 24 epochs of 24 steps, validation
+- ExponentialLR 0.9 per epoch, batch 8, 20 epochs of 24 steps, validation
   every second epoch, horizontal flip only (the paper's crop slows the
-  first few hundred steps down). The held-out IoU is still rising after 20
-  epochs: at 20, seed 0 stood at 75.5 / 41.3 %.
+  first few hundred steps down). Most seeds sit on a plateau for a few
+  epochs (loss ~0.5, the anomaly class not yet learnt); lr 6e-3 leaves it
+  sooner than 4e-3, which needed 24 epochs (137-165 s) for the same IoU
+  (seed 0 stood at 75.5 / 41.3 % after 20).
 
-Measured (2 shared cores, 2 threads): 137-165 s of training (576 steps;
-4.8-6.5 s an epoch with the machine's load), ~160 s for the whole build;
-held-out drivable / anomaly IoU for seeds 0-5: 86.1 / 51.1, 86.2 / 53.5,
-89.4 / 61.2, 82.5 / 43.3, 86.9 / 52.6, 86.8 / 52.3 % (seed 0 is the
-recipe's). A build is bit-reproducible at a given thread count (a local
+Measured (2 shared cores, 2 threads): 106-116 s of training (480 steps;
+~5.1-5.6 s an epoch, more when the machine is loaded), ~125 s for the whole
+build; held-out drivable / anomaly IoU for seeds 0-5: 83.6 / 49.0,
+86.8 / 57.0, 89.8 / 62.1, 86.1 / 46.2, 87.4 / 54.2, 88.8 / 58.3 % (seed 0 is
+the recipe's). A build is bit-reproducible at a given thread count (a local
 build and the clean-clone CI build gave identical figures);
-another thread count sums in another order and gives another model (at 1
-thread and 20 epochs seeds 0-2 gave 86.0-88.8 / 54.6-60.3 %). ``smoke.json``
-holds the figures of a build.
+another thread count sums in another order and gives another model, as
+another seed does. ``smoke.json`` holds the figures of a build.
 """
 
 from __future__ import annotations
@@ -94,8 +95,8 @@ class SmokeRecipe:
         "depth": 18, "width": 16, "dfm_groups": 8, "input_height": 128, "input_width": 192,
         "second_modality": "tdisp"})
     train: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {
-        "optimizer": "adamw", "lr": 4e-3, "weight_decay": 1e-4, "momentum": 0.9,
-        "lr_decay": 0.9, "epochs": 24, "batch_size": 8, "crop": 0.0, "flip": True,
+        "optimizer": "adamw", "lr": 6e-3, "weight_decay": 1e-4, "momentum": 0.9,
+        "lr_decay": 0.9, "epochs": 20, "batch_size": 8, "crop": 0.0, "flip": True,
         "class_weights": [1.0, 1.0, 5.0], "warmup_steps": 100, "head_bias": 1.0,
         "seed": 0, "delta": 30.0, "val_every": 2})
     scene: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {

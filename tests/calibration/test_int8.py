@@ -117,8 +117,8 @@ def test_int8_keeps_the_accuracy_and_reports_all_precisions(int8_custom, smoke_m
     assert rows["fp32"]["miou"] == pytest.approx(smoke_model.onnx_metrics["miou"], abs=1e-6)
     # the width-16 smoke network loses ~1 point (68.61 -> 67.54 with minmax; percentile
     # 67.64, entropy 67.46: its 16-128-channel layers average less quantisation noise than
-    # a full-width one, which loses < 0.1); a broken calibration loses far more (symmetric
-    # int8 activations on this model: 59.38)
+    # a full-width one, which loses < 0.1); a poor calibration loses far more (symmetric
+    # int8 activations, half their range wasted on ReLU outputs: 59.38)
     assert rows["int8"]["miou"] >= rows["fp32"]["miou"] - 2.0
     assert abs(rows["fp16"]["miou"] - rows["fp32"]["miou"]) < 0.5
     assert report["frames"] == 48 and report["calibration_frames"] == 24

@@ -28,7 +28,7 @@ def test_recipe_trains_its_epochs_on_disjoint_seeds(smoke_model):
 def test_held_out_iou(smoke_model):
     """IoU on the test scenes, which neither trained nor picked the epoch: the issue's bars.
 
-    The recipe measures 82.5-89.4 / 43.3-61.2 over seeds 0-5 at 2 threads, 86.1 / 51.1 for
+    The recipe measures 83.6-89.8 / 46.2-62.1 over seeds 0-5 at 2 threads, 83.6 / 49.0 for
     its own seed 0 (edge/training/smoke.py; a build is bit-reproducible at a given thread
     count). A network that learns no anomaly scores 0 here, one that predicts no road ~0.
     """
