@@ -115,11 +115,10 @@ def test_int8_keeps_the_accuracy_and_reports_all_precisions(int8_custom, smoke_m
     rows = {r["precision"]: r for r in report["rows"]}
     assert set(rows) == {"fp32", "fp16", "int8"}
     assert rows["fp32"]["miou"] == pytest.approx(smoke_model.onnx_metrics["miou"], abs=1e-6)
-    # the width-16 smoke network loses ~1 point (68.61 -> 67.54 with minmax; percentile
-    # 67.64, entropy 67.46: its 16-128-channel layers average less quantisation noise than
-    # a full-width one, which loses < 0.1); a poor calibration loses far more (symmetric
-    # int8 activations, half their range wasted on ReLU outputs: 59.38)
-    assert rows["int8"]["miou"] >= rows["fp32"]["miou"] - 2.0
+    # measured: the smoke model 66.30 -> 66.38 (percentile 66.20, entropy 66.09); the INT8
+    # loss depends on the trained weights (another width-16 build lost 1.08, the full-width
+    # one 0.03)
+    assert rows["int8"]["miou"] >= rows["fp32"]["miou"] - 1.0
     assert abs(rows["fp16"]["miou"] - rows["fp32"]["miou"]) < 0.5
     assert report["frames"] == 48 and report["calibration_frames"] == 24
     assert all(r["latency_ms"]["runs"] == 2 for r in rows.values())
