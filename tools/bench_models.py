@@ -92,9 +92,9 @@ def bench_op(iters: int, warmup: int) -> None:
             wt = torch.randn(1, g * 9, h, w)
             with torch.inference_mode():
                 s = median_ms(lambda x=x, wt=wt: kernels.dynamic_channelwise_conv(x, wt),
-                               iters, warmup)
+                              iters, warmup)
                 u = median_ms(lambda x=x, wt=wt: dynamic_channelwise_conv_unfold(x, wt),
-                               iters, warmup)
+                              iters, warmup)
             tot_s, tot_u, worst = tot_s + s, tot_u + u, min(worst, u / s)
             print(f"| {c}x{h}x{w} | {g} | {s:.2f} | {u:.2f} | {u / s:.1f}x |")
         print(f"| **total** (G={groups_of}) | | {tot_s:.2f} | {tot_u:.2f} | "
