@@ -8,6 +8,14 @@ the table shows how much of it ONNX Runtime fused into integer kernels
 (``QLinearConv`` etc. in the session's optimised graph) and what stayed
 float between DequantizeLinear / QuantizeLinear.
 
+Roofline: the machine's own limits (:mod:`edge.profile.roofline`: fp32 and
+int8 GEMM / conv peaks through ONNX Runtime, memory bandwidth) with the same
+threads, measured before and after the model timings (the better of the two
+per probe), each model's achieved GMAC/s as a percentage of its precision's
+peak, and issue 17's target: the INT8 speed-up against 0.85 x the machine's
+int8/fp32 GEMM ratio. ``--nodes`` adds where each model's time goes (ORT's
+per-node profiler, summed per op type of the optimised graph).
+
 Accuracy: the smoke-trained model (``edge.training.smoke``; trained once and
 cached) quantised with the default options and compared with FP32 / FP16 on
 its held-out synthetic scenes (the report ``edge-calibrate int8`` writes).
@@ -17,6 +25,7 @@ Not part of CI. Run from the repository root:
     python tools/bench_int8.py                       # E, RTFNet-18, 320x480, 2 threads
     python tools/bench_int8.py --depth 50 --iters 5  # E, RTFNet-50
     python tools/bench_int8.py --skip-accuracy --variants default,s8s8
+    python tools/bench_int8.py --depth 50 --variants default --skip-accuracy --nodes
 """
 
 from __future__ import annotations
@@ -69,7 +78,10 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     from calibration.int8.report import round_robin_latency
     from edge.data.synthetic import SceneConfig, write_dataset
     from edge.metadata import ModelMetadata
+    from edge.models.summary import summarise
     from edge.preprocess import frame_inputs
+    from edge.profile.node_profile import by_op, node_times
+    from edge.profile.roofline import achieved, measure_roofline
     from edge.runtime import read_model_header
     from export import export_onnx
 
@@ -98,7 +110,14 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
 
     meta = ModelMetadata.from_props(read_model_header(fp32).metadata)
     feed = frame_inputs(open_dataset(data)[0], meta).feed
+    args.roofline = measure_roofline(args.threads)
     latency = round_robin_latency(paths, feed, args.threads, args.iters)
+    args.roofline = args.roofline.best(measure_roofline(args.threads))
+    macs = summarise([args.setup], height=args.height, width=args.width,
+                     overrides=overrides, latency=False)[0].macs
+    if args.nodes:
+        args.node_rows = {name: by_op(node_times(path, feed, threads=args.threads, runs=3))
+                          for name, path in paths.items()}
     base, cpu_base = latency["fp32"]["median"], latency["fp32"]["cpu_median"]
     rows = []
     for name, lat in latency.items():
@@ -106,8 +125,12 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
         ops = _optimised_ops(paths[name], args.threads)
         integer = sum(v for k, v in ops.items() if k.startswith(("QLinear", "QGemm",
                                                                   "ConvInteger", "MatMulInteger")))
+        peak = args.roofline.fp32_gmacs if name == "fp32" else args.roofline.int8_gmacs
+        rate, pct = achieved(macs, lat["min"], peak)
         rows.append({"variant": name, "median_ms": med, "min_ms": lat["min"], "max_ms": lat["max"],
-                     "speedup": base / med, "cpu_ms": cpu_med, "cpu_speedup": cpu_base / cpu_med,
+                     "gmacs": rate, "peak_pct": pct, "speedup": base / med,
+                     "min_speedup": latency["fp32"]["min"] / lat["min"], "cpu_ms": cpu_med,
+                     "cpu_speedup": cpu_base / cpu_med,
                      "integer_ops": integer,
                      "float_conv": ops.get("Conv", 0) + ops.get("FusedConv", 0)
                      + ops.get("NchwcConv", 0),
@@ -133,6 +156,37 @@ def bench_accuracy(args: argparse.Namespace, work: Path) -> dict:
                                    f"{cfg.input_height}x{cfg.input_width}"}
 
 
+def _print_latency(args: argparse.Namespace, rows: list[dict]) -> None:
+    roof = args.roofline
+    print(f"\n## roofline: the machine's limits through ONNX Runtime, {args.threads} threads\n")
+    print("\n".join(roof.lines()))
+    print(f"\n## latency: setup {args.setup}, RTFNet-{args.depth}, {args.height}x{args.width}, "
+          f"random weights, custom form, {args.iters} round-robin runs\n")
+    print("| variant | wall median ms | wall min ms | speed-up (wall) | CPU ms | speed-up (CPU) "
+          "| GMAC/s (min) | % of peak | integer ops | float Conv | float ConvTranspose | "
+          "DequantizeLinear | MB |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['variant']} | {r['median_ms']:.1f} | {r['min_ms']:.1f} | "
+              f"{r['speedup']:.2f} | {r['cpu_ms']:.1f} | {r['cpu_speedup']:.2f} | "
+              f"{r['gmacs']:.1f} | {r['peak_pct']:.0f} | "
+              f"{r['integer_ops']} | {r['float_conv']} | {r['float_convtranspose']} | "
+              f"{r['dequantize']} | {r['mb']:.1f} |")
+    target = 0.85 * roof.gemm_ratio
+    for r in rows[1:]:
+        best = max(r["speedup"], r["min_speedup"])
+        print(f"\n{r['variant']}: speed-up {r['speedup']:.2f} (median), {r['min_speedup']:.2f} "
+              f"(min) against the target 0.85 x GEMM ratio {roof.gemm_ratio:.2f} = "
+              f"{target:.2f}: {'met' if best >= target else 'not met'}")
+    for name, ops in getattr(args, "node_rows", {}).items():
+        print(f"\n## where {name}'s time goes (ORT per-node profile, ms per run)\n")
+        print("| op type | nodes | ms | % |")
+        print("|---|---:|---:|---:|")
+        total = sum(ms for _, _, ms in ops) or 1.0
+        for op, n, ms in ops[:14]:
+            print(f"| {op} | {n} | {ms:.1f} | {100 * ms / total:.0f} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -146,6 +200,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frames", type=int, default=16, help="calibration frames")
     p.add_argument("--variants", default=",".join(VARIANTS),
                    help=f"comma list of {', '.join(VARIANTS)}")
+    p.add_argument("--nodes", action="store_true",
+                   help="also profile every model per node (ORT's profiler) and print where "
+                        "the time goes per op type")
     p.add_argument("--skip-latency", action="store_true")
     p.add_argument("--skip-accuracy", action="store_true")
     p.add_argument("--json", help="also write the results to this JSON file")
@@ -157,28 +214,19 @@ def main(argv: list[str] | None = None) -> int:
 
     import onnxruntime
 
-    from calibration.int8.report import _cpu_flags
+    from edge.profile.environment import cpu_isa, cpu_model, load_average
 
-    print(f"# INT8 vs FP32, ONNX Runtime {onnxruntime.__version__} CPU, {platform.machine()} "
-          f"({', '.join(_cpu_flags())}), {os.cpu_count()} cores, {args.threads} threads")
+    print(f"# INT8 vs FP32, ONNX Runtime {onnxruntime.__version__} CPU, {cpu_model()}, "
+          f"{platform.machine()} ({', '.join(cpu_isa())}), {os.cpu_count()} cores, "
+          f"{args.threads} threads, load {load_average()}")
     out: dict = {"args": vars(args)}
     with tempfile.TemporaryDirectory(prefix="bench_int8.") as tmp:
         work = Path(tmp)
         if not args.skip_latency:
             rows = bench_latency(args, work)
             out["latency"] = rows
-            print(f"\n## latency: setup {args.setup}, RTFNet-{args.depth}, "
-                  f"{args.height}x{args.width}, random weights, custom form, {args.iters} "
-                  f"round-robin runs\n")
-            print("| variant | wall median ms | wall min ms | speed-up (wall) | CPU ms | "
-                  "speed-up (CPU) | integer ops | float Conv | float ConvTranspose | "
-                  "DequantizeLinear | MB |")
-            print("|---|---|---|---|---|---|---|---|---|---|---|")
-            for r in rows:
-                print(f"| {r['variant']} | {r['median_ms']:.1f} | {r['min_ms']:.1f} | "
-                      f"{r['speedup']:.2f} | {r['cpu_ms']:.1f} | {r['cpu_speedup']:.2f} | "
-                      f"{r['integer_ops']} | {r['float_conv']} | {r['float_convtranspose']} | "
-                      f"{r['dequantize']} | {r['mb']:.1f} |")
+            out["roofline"] = args.roofline.to_dict()
+            _print_latency(args, rows)
         if not args.skip_accuracy:
             report = bench_accuracy(args, work)
             out["accuracy"] = report

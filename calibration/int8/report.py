@@ -33,6 +33,7 @@ import numpy as np
 from calibration.report_paths import report_path
 from edge.errors import EdgeError
 from edge.io import write_json_atomic, write_text_atomic
+from edge.profile.environment import cpu_isa
 
 __all__ = ["compare_precisions", "find_checkpoint", "format_markdown", "round_robin_latency",
            "write_report"]
@@ -127,19 +128,6 @@ def _size_mb(path: Path) -> float:
     return size / 1e6
 
 
-def _cpu_flags() -> list[str]:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return []
-    for line in text.splitlines():
-        if line.startswith("flags"):
-            flags = set(line.split(":", 1)[1].split())
-            return sorted(f for f in flags if f in {"avx2", "avx512f", "avx512_vnni",
-                                                    "avx_vnni", "amx_int8"})
-    return []
-
-
 def compare_precisions(*, fp32: Path, int8: Path, form: str, frames: Sequence[Any],
                        options: Any, checkpoint: str | os.PathLike[str] | None, meta: Any,
                        progress: bool = False) -> dict[str, Any]:
@@ -216,7 +204,7 @@ def compare_precisions(*, fp32: Path, int8: Path, form: str, frames: Sequence[An
         "rows": rows,
         "fp16_skipped": skipped,
         "environment": {"onnxruntime": onnxruntime.__version__,
-                        "machine": platform.machine(), "cpu_flags": _cpu_flags(),
+                        "machine": platform.machine(), "cpu_flags": cpu_isa(),
                         "cpu_count": os.cpu_count()},
     }
 

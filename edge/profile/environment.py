@@ -10,7 +10,10 @@ import platform
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cpu_model", "describe_environment", "load_average", "usable_cores"]
+__all__ = ["cpu_isa", "cpu_model", "describe_environment", "load_average", "usable_cores"]
+
+#: The x86 vector ISA flags that decide the CPU kernels ONNX Runtime and numba pick.
+ISA_FLAGS = frozenset({"avx2", "avx512f", "avx512_vnni", "avx_vnni", "amx_int8"})
 
 
 def cpu_model() -> str:
@@ -23,6 +26,19 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine() or "unknown CPU"
+
+
+def cpu_isa() -> list[str]:
+    """The CPU's vector ISA flags of :data:`ISA_FLAGS` (``/proc/cpuinfo``), sorted;
+    empty where unknown (not Linux, or an ARM board: its NEON needs no flag here)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return []
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return sorted(set(line.split(":", 1)[1].split()) & ISA_FLAGS)
+    return []
 
 
 def usable_cores() -> int:
@@ -56,6 +72,7 @@ def describe_environment(device: str, *, ort: bool) -> dict[str, Any]:
         "platform": platform.platform(),
         "machine": platform.machine(),
         "cpu": cpu_model(),
+        "cpu_isa": cpu_isa(),
         "cpu_count": os.cpu_count(),
         "usable_cores": usable_cores(),
         "load_average_start": load_average(),

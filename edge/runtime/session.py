@@ -62,7 +62,8 @@ def create_session(model_path: str | os.PathLike[str], *,
                    timing_cache: str | os.PathLike[str] | None = None,
                    device_id: int = 0,
                    resolved: ResolvedProviders | None = None,
-                   build: bool = False) -> onnxruntime.InferenceSession:
+                   build: bool = False,
+                   profile_prefix: str | None = None) -> onnxruntime.InferenceSession:
     """An ONNX Runtime session for a model file.
 
     The providers and their options are resolved once
@@ -85,6 +86,9 @@ def create_session(model_path: str | os.PathLike[str], *,
             option arguments are ignored).
         build: build the CPU library when none is built (``edge-export``'s
             verification on a development machine); the run path never does.
+        profile_prefix: turn on ORT's per-node profiler, its trace written to
+            ``<prefix>_<date>.json`` by ``session.end_profiling()``
+            (:mod:`edge.profile.node_profile`).
 
     Raises:
         InputError: missing/corrupt model, unavailable provider.
@@ -101,6 +105,9 @@ def create_session(model_path: str | os.PathLike[str], *,
             raise InputError(f"threads must be >= 1, got {threads}")
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
+    if profile_prefix:
+        options.enable_profiling = True
+        options.profile_file_prefix = profile_prefix
     if not spinning:
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if resolved is None:
