@@ -6,16 +6,26 @@ fuses ``DequantizeLinear -> Conv -> QuantizeLinear`` into ``QLinearConv``
 ops much slower on uint8 than on float. Three measures, all optional
 (``Int8Options.cpu_speedups``):
 
-1. **ConvTranspose k2 s2 -> 1x1 Conv + DepthToSpace** (exact). The
+1. **ConvTranspose k2 s2 -> 1x1 Conv + a 2x2 pixel shuffle** (exact). The
    decoder's upsampling ``ConvTranspose`` (kernel 2, stride 2, no padding,
    one group) computes ``Y[n, o, 2i+a, 2j+b] = sum_c X[n, c, i, j] W[c, o,
-   a, b] + B[o]``: a 1x1 convolution to ``4 C_out`` channels (filter
-   ``4 o + 2 a + b`` = ``W[:, o, a, b]``, bias ``B[o]`` repeated) followed
-   by ``DepthToSpace(blocksize 2, mode CRD)``. The convolution becomes a
-   ``QLinearConv`` and ORT drops the Q/DQ pair around ``DepthToSpace``
-   (a pure permutation with identical input and output ranges), so the
-   upsampling runs in int8. The output keeps the ConvTranspose's tensor
-   name; the intermediate is ``<output>/phases``.
+   a, b] + B[o]``: a 1x1 convolution to ``4 C_out`` channels followed by a
+   shuffle of the four phases ``(a, b)`` into the 2x2 blocks. The
+   convolution becomes a ``QLinearConv``. The shuffle is written for the
+   layout ORT runs int8 convolutions in (NHWC, after its layout
+   transformer): phases ordered ``(2a + b) C_out + o`` (filter ``W[:, o, a,
+   b]``, bias ``B[o]`` tiled), ``Transpose`` to NHWC, ``Reshape`` (N, H, W,
+   2, 2, C_out), ``Transpose`` swapping the W and a axes (a copy of blocks
+   of 2 C_out contiguous bytes), ``Reshape`` (N, 2H, 2W, C_out),
+   ``Transpose`` to NCHW. ORT cancels the first and last ``Transpose``
+   against the layout ones it inserts around the neighbouring
+   ``QLinearConv`` nodes and drops the Q/DQ pairs around the data-movement
+   ops, so one uint8 block copy remains. (The earlier form, ``DepthToSpace``
+   in CRD order, ran as an element-wise 6-D shuffle on uint8 between two
+   layout ``Transpose`` nodes: E at RTFNet-18, 320x480, 2 threads, INT8
+   610 -> 463 ms, ``tools/bench_int8.py``.) Where shape inference gives no
+   static width, ``DepthToSpace`` (CRD) is kept. The output keeps the
+   ConvTranspose's tensor name; the intermediates are ``<output>/phases...``.
 2. **MaxPool not fed by a convolution stays float**: ORT turns
    ``QLinearConv -> MaxPool`` into a fast NHWC uint8 max-pool, but a
    uint8 ``MaxPool`` in NCHW (here: after the first fusion's ``Add``) took
@@ -35,7 +45,7 @@ import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
-__all__ = ["CpuRewrite", "convtranspose_to_depthtospace", "cpu_float_nodes"]
+__all__ = ["CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes"]
 
 
 @dataclasses.dataclass
@@ -44,7 +54,7 @@ class CpuRewrite:
 
     Attributes:
         model: the rewritten model (a copy).
-        replaced: ConvTranspose node name -> (conv node, DepthToSpace node) names.
+        replaced: ConvTranspose node name -> (conv node, last shuffle node) names.
     """
 
     model: onnx.ModelProto
@@ -73,8 +83,55 @@ def _is_k2s2(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto]) -> bool:
             and (len(node.input) < 3 or not node.input[2] or node.input[2] in inits))
 
 
-def convtranspose_to_depthtospace(model: onnx.ModelProto) -> CpuRewrite:
-    """Rewrite every kernel-2 stride-2 ConvTranspose as a 1x1 Conv + DepthToSpace (exact).
+def _static_widths(model: onnx.ModelProto) -> dict[str, int]:
+    """Tensor name -> its static width (last dim of a 4-D tensor), from shape inference."""
+    inferred = onnx.shape_inference.infer_shapes(model)
+    out = {}
+    for vi in list(inferred.graph.value_info) + list(inferred.graph.input):
+        dims = vi.type.tensor_type.shape.dim
+        if len(dims) == 4 and dims[3].HasField("dim_value"):
+            out[vi.name] = dims[3].dim_value
+    return out
+
+
+def _nhwc_shuffle(phases: str, output: str, name: str, c_out: int, width: int
+                  ) -> tuple[list[onnx.NodeProto], list[onnx.TensorProto]]:
+    """The 2x2 pixel shuffle of DCR-ordered phases as Transpose / Reshape / Transpose.
+
+    ``phases`` (N, 4 C, H, W) with channel ``(2a + b) C + o`` -> ``output`` (N, C, 2H, 2W),
+    ``output[n, o, 2i + a, 2j + b] = phases[n, (2a + b) C + o, i, j]``: to NHWC
+    (N, H, W, 2, 2, C), swap the W and a axes (blocks of 2 C contiguous elements,
+    a block copy), back to (N, C, 2H, 2W). After ORT's layout transformer puts the
+    neighbouring QLinearConvs in NHWC, the first and last Transposes cancel against
+    the ones it inserts, leaving one block-copy Transpose where DepthToSpace needed
+    an element-wise 6-D shuffle between two layout Transposes.
+    """
+    nhwc, split, swapped, merged = (f"{phases}/{s}" for s in ("nhwc", "split", "swapped",
+                                                               "merged"))
+    shape6 = numpy_helper.from_array(np.array([0, 0, 0, 2, 2, c_out], np.int64),
+                                     f"{name}/shuffle_shape6")
+    shape4 = numpy_helper.from_array(np.array([0, -1, 2 * width, c_out], np.int64),
+                                     f"{name}/shuffle_shape4")
+    nodes = [
+        helper.make_node("Transpose", [phases], [nhwc], name=f"{name}/to_nhwc",
+                         perm=[0, 2, 3, 1]),
+        helper.make_node("Reshape", [nhwc, shape6.name], [split], name=f"{name}/split"),
+        helper.make_node("Transpose", [split], [swapped], name=f"{name}/shuffle",
+                         perm=[0, 1, 3, 2, 4, 5]),
+        helper.make_node("Reshape", [swapped, shape4.name], [merged], name=f"{name}/merge"),
+        helper.make_node("Transpose", [merged], [output], name=f"{name}/to_nchw",
+                         perm=[0, 3, 1, 2]),
+    ]
+    return nodes, [shape6, shape4]
+
+
+def convtranspose_to_shuffle(model: onnx.ModelProto, *, nhwc: bool = True) -> CpuRewrite:
+    """Rewrite every kernel-2 stride-2 ConvTranspose as a 1x1 Conv + a pixel shuffle (exact).
+
+    Args:
+        model: the graph.
+        nhwc: the shuffle as Transpose / Reshape for ORT's NHWC int8 layout (rule 1 of
+            the module docstring); False: ``DepthToSpace`` (CRD).
 
     Returns:
         :class:`CpuRewrite` (a copy; ``model`` is not modified). Weights
@@ -83,6 +140,7 @@ def convtranspose_to_depthtospace(model: onnx.ModelProto) -> CpuRewrite:
     out = onnx.ModelProto()
     out.CopyFrom(model)
     graph = out.graph
+    widths = _static_widths(out) if nhwc else {}
     inits = {i.name: i for i in graph.initializer}
     nodes: list[onnx.NodeProto] = []
     new_inits: list[onnx.TensorProto] = []
@@ -94,20 +152,28 @@ def convtranspose_to_depthtospace(model: onnx.ModelProto) -> CpuRewrite:
         w = numpy_helper.to_array(inits[node.input[1]])            # (C_in, C_out, 2, 2)
         c_in, c_out = w.shape[:2]
         name = node.name or node.output[0]
-        weight = np.ascontiguousarray(w.transpose(1, 2, 3, 0).reshape(4 * c_out, c_in, 1, 1))
+        width = widths.get(node.input[0])
+        # filter (2a + b) C_out + o = W[:, o, a, b] (DCR) for the NHWC shuffle, else 4o + 2a + b
+        order = (2, 3, 1, 0) if width else (1, 2, 3, 0)
+        weight = np.ascontiguousarray(w.transpose(*order).reshape(4 * c_out, c_in, 1, 1))
         inputs = [node.input[0], f"{name}/phase_weight"]
         new_inits.append(numpy_helper.from_array(weight, inputs[1]))
         if len(node.input) > 2 and node.input[2]:
-            bias = np.repeat(numpy_helper.to_array(inits[node.input[2]]), 4)
+            b = numpy_helper.to_array(inits[node.input[2]])
+            bias = np.tile(b, 4) if width else np.repeat(b, 4)
             inputs.append(f"{name}/phase_bias")
             new_inits.append(numpy_helper.from_array(bias, inputs[2]))
         phases = f"{node.output[0]}/phases"
         conv = helper.make_node("Conv", inputs, [phases], name=f"{name}/phase_conv",
                                 kernel_shape=[1, 1])
-        d2s = helper.make_node("DepthToSpace", [phases], [node.output[0]],
-                               name=f"{name}/depth_to_space", blocksize=2, mode="CRD")
-        nodes += [conv, d2s]
-        replaced[node.name] = (conv.name, d2s.name)
+        if width:
+            shuffle, consts = _nhwc_shuffle(phases, node.output[0], name, c_out, width)
+            new_inits += consts
+        else:
+            shuffle = [helper.make_node("DepthToSpace", [phases], [node.output[0]],
+                                        name=f"{name}/depth_to_space", blocksize=2, mode="CRD")]
+        nodes += [conv, *shuffle]
+        replaced[node.name] = (conv.name, shuffle[-1].name)
     if not replaced:
         return CpuRewrite(out, {})
     del graph.node[:]

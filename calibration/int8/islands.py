@@ -28,8 +28,8 @@ class WorkingGraph:
 
     Attributes:
         model: the input graph, rewritten with ``cpu_speedups`` (else the input itself).
-        replaced: ConvTranspose node name -> (conv, DepthToSpace) names of the rewrite.
-        speedups: ``{"convtranspose_to_depthtospace": [...], "float_nodes": [...]}``
+        replaced: ConvTranspose node name -> (conv, last shuffle node) names of the rewrite.
+        speedups: ``{"convtranspose_to_shuffle": [...], "float_nodes": [...]}``
             (empty without ``cpu_speedups``).
     """
 
@@ -47,11 +47,11 @@ def working_graph(proto: Any, opts: Int8Options) -> WorkingGraph:
     """``proto`` with the CPU measures of :mod:`calibration.rewrites` when ``cpu_speedups``."""
     if not opts.cpu_speedups:
         return WorkingGraph(proto, {}, {})
-    from calibration.rewrites import convtranspose_to_depthtospace, cpu_float_nodes
+    from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes
 
-    rewrite = convtranspose_to_depthtospace(proto)
+    rewrite = convtranspose_to_shuffle(proto)
     return WorkingGraph(rewrite.model, rewrite.replaced,
-                        {"convtranspose_to_depthtospace": sorted(rewrite.replaced),
+                        {"convtranspose_to_shuffle": sorted(rewrite.replaced),
                          "float_nodes": cpu_float_nodes(rewrite.model)})
 
 

@@ -62,7 +62,7 @@ class Int8Options:
         min_agreement: argmax agreement with FP32 on the calibration frames
             that ``auto`` accepts.
         cpu_speedups: the ONNX Runtime CPU measures of :mod:`calibration.rewrites`
-            (ConvTranspose k2 s2 as 1x1 Conv + DepthToSpace, float MaxPool after
+            (ConvTranspose k2 s2 as 1x1 Conv + pixel shuffle, float MaxPool after
             non-conv ops, float DFM kernel convs); None = the target's (cpu:
             True, tensorrt: False).
         trt_version: the TensorRT version ``check-trt`` checks a tensorrt

@@ -86,6 +86,28 @@ def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
     assert int8_custom.form == "custom"
 
 
+def test_upsampling_runs_as_one_uint8_block_copy_in_ort(int8_custom, custom, tmp_path):
+    """calibration.rewrites rule 1 as ORT runs it: the optimised graph has no DepthToSpace,
+    and of each upsampling's three Transposes only the block copy is left (the layout
+    ones cancelled against those around the NHWC QLinearConv nodes)."""
+    import onnxruntime as ort
+
+    from edge._kernels import kernels
+
+    so = ort.SessionOptions()
+    so.log_severity_level = 3
+    so.optimized_model_filepath = str(tmp_path / "opt.onnx")
+    so.register_custom_ops_library(str(kernels.custom_op_library()))
+    ort.InferenceSession(str(int8_custom.path), so, providers=["CPUExecutionProvider"])
+    ops = [n for n in onnx.load(so.optimized_model_filepath).graph.node]
+    upsampling = sum(n.op_type == "ConvTranspose" for n in custom.graph.node)
+    shuffles = [n for n in ops if n.op_type == "Transpose" and list(n.attribute[0].ints)
+                == [0, 1, 3, 2, 4, 5]]
+    assert upsampling == 10 and len(shuffles) == upsampling
+    assert not any(n.op_type in ("DepthToSpace", "ConvTranspose") for n in ops)
+    assert not any(n.name.endswith(("/to_nhwc", "/to_nchw")) for n in ops)
+
+
 def test_calibration_table_names_graph_tensors_with_positive_ranges(int8_custom, custom):
     table = int8_custom.table
     assert {p.name for p in table.values()} == {
@@ -101,10 +123,10 @@ def test_calibration_table_names_graph_tensors_with_positive_ranges(int8_custom,
     assert set(ranges) <= fp32_tensors
     assert {"rgb", "second", "logits"} <= set(ranges)
     # ... and covers what the INT8 graph quantises (except the tensors of its own rewrites:
-    # the DepthToSpace phases and the renamed graph output)
+    # the shuffled phases and the renamed graph output)
     int8 = onnx.load(str(int8_custom.path))
     quantised = {n.input[0] for n in int8.graph.node if n.op_type == "QuantizeLinear"}
-    assert all(t.endswith(("/phases", "_QuantizeLinear_Input"))
+    assert all("/phases" in t or t.endswith("_QuantizeLinear_Input")
                for t in quantised - set(ranges))
     assert set(json.loads(table["json"].read_text())) == set(ranges)
     assert table["flatbuffers"].stat().st_size > 0

@@ -8,7 +8,7 @@ import onnxruntime as ort
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
-from calibration.rewrites import convtranspose_to_depthtospace, cpu_float_nodes
+from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes
 from calibration.twin import dfm_nodes
 
 
@@ -36,13 +36,17 @@ def _run(model: onnx.ModelProto, feed: dict[str, np.ndarray]) -> np.ndarray:
     return sess.run(None, feed)[0]
 
 
-def test_convtranspose_k2s2_becomes_conv_and_depthtospace_exactly():
+@pytest.mark.parametrize("nhwc, shuffle", [
+    (True, ["Transpose", "Reshape", "Transpose", "Reshape", "Transpose"]),
+    (False, ["DepthToSpace"])])
+def test_convtranspose_k2s2_becomes_conv_and_shuffle_exactly(nhwc, shuffle):
     rng = np.random.default_rng(0)
     model = _convtranspose_model(rng)
-    result = convtranspose_to_depthtospace(model)
+    result = convtranspose_to_shuffle(model, nhwc=nhwc)
     ops = [n.op_type for n in result.model.graph.node]
-    assert ops == ["Conv", "DepthToSpace", "Relu", "ConvTranspose"]
-    assert result.replaced == {"up": ("up/phase_conv", "up/depth_to_space")}
+    assert ops == ["Conv", *shuffle, "Relu", "ConvTranspose"]
+    last = "up/to_nchw" if nhwc else "up/depth_to_space"
+    assert result.replaced == {"up": ("up/phase_conv", last)}
     names = {i.name for i in result.model.graph.initializer}
     assert "w" not in names and "b" not in names and "w3" in names   # unused weights dropped
     assert [n.op_type for n in model.graph.node][0] == "ConvTranspose"  # input untouched
@@ -56,7 +60,7 @@ def test_convtranspose_k2s2_becomes_conv_and_depthtospace_exactly():
 def test_a_graph_without_the_pattern_is_returned_unchanged():
     model = _convtranspose_model(np.random.default_rng(1))
     model.graph.node[0].attribute[0].ints[:] = [1, 1]   # stride 1: not the pattern
-    result = convtranspose_to_depthtospace(model)
+    result = convtranspose_to_shuffle(model)
     assert not result.replaced
     assert [n.op_type for n in result.model.graph.node] == [n.op_type for n in model.graph.node]
 
@@ -67,7 +71,7 @@ def custom(smoke_model):
 
 
 def test_cpu_float_rules_on_the_smoke_model(custom):
-    rewritten = convtranspose_to_depthtospace(custom)
+    rewritten = convtranspose_to_shuffle(custom)
     assert len(rewritten.replaced) == 10                  # RTFNet-18's decoder upsampling
     picked = cpu_float_nodes(rewritten.model)
     nodes = {n.name: n for n in custom.graph.node}
