@@ -44,7 +44,7 @@ __all__ = [
 
 CACHE_ENV = "DFM_EDGE_NUMBA_CACHE"
 # modules whose kernels bind the cache directory at import
-GEOMETRY_MODULES = ("kernels.transform.cpu", "kernels.modalities", "kernels.transform.cuda",
+GEOMETRY_MODULES = ("kernels.transform.cpu", "kernels.modalities_cpu", "kernels.transform.cuda",
                     "kernels.transform.cuda_line", "kernels.transform.cuda_buffers")
 
 _cuda_state: bool | None = None

@@ -22,7 +22,10 @@ Interpretations:
   azimuth of ``(nx, ny)`` exactly, as SNE's angle form does). The common
   factor ``1 / (fx B)`` cancels, so normals need no baseline. A pixel with
   zero inverse-depth gradient is fronto-parallel: ``(0, 0, -1)``. Normals
-  are oriented towards the camera (``n . ray <= 0``).
+  are oriented towards the camera (``n . ray <= 0``). Computed in float32
+  with every step to a neighbour scaled by ``d d_j > 0`` (which leaves each
+  candidate unchanged): the depth step becomes ``d - d_j``, exact in
+  float32, so nothing cancels (``kernels/modalities_cpu.py``).
 - **Elevation.** The DT road model is a disparity plane
   ``d = p0 + pu u + pv v``; it is the 3-D plane ``n . P = h`` with
   ``n = m / |m|``, ``m = (pu, pv fy / fx, (p0 + pu cx + pv cy) / fx)`` and
@@ -31,7 +34,9 @@ Interpretations:
 - **HHA** (Gupta et al. 2014): channel 1 the disparity, channel 2 the
   elevation above, channel 3 ``acos(n . up)`` with ``up = -m / |m|`` the
   fitted ground's upward normal (0 on the road, pi/2 on walls), in physical
-  units rather than the original 8-bit encoding.
+  units rather than the original 8-bit encoding. ``acos`` is evaluated by
+  Abramowitz & Stegun 4.4.46 (a polynomial, |error| <= 2e-8 rad, below
+  float32's resolution) so the one-pass kernel vectorises.
 - The fitted ground comes from :func:`kernels.transform_disparity`
   (roll fitted, or given in fixed-rig mode), so every modality is computed
   with the same road model the pipeline reports.
@@ -44,10 +49,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
 
 from kernels import jit as _jit
 from kernels.camera import Intrinsics
+from kernels.modalities_cpu import _elevation, _hha, _normals, _reciprocal_scaled, _sanitize
 from kernels.transform.driver import _check_disparity, _is_device_array, transform_disparity
 from kernels.transform.options import DTOptions, DTResult
 
@@ -100,168 +105,6 @@ class ModalityResult:
     name: str
     data: np.ndarray
     dt: DTResult
-
-
-# ----------------------------------------------------------------------------- kernels
-
-
-@njit(cache=True)
-def _reciprocal_scaled(values: np.ndarray, scale: float) -> np.ndarray:
-    """``scale / x`` where x is finite and > 0, else 0 (float32)."""
-    h, w = values.shape
-    out = np.zeros((h, w), np.float32)
-    for v in range(h):
-        for u in range(w):
-            x = np.float64(values[v, u])
-            if x > 0.0 and x < np.inf:
-                out[v, u] = scale / x
-    return out
-
-
-@njit(cache=True)
-def _sanitize(values: np.ndarray) -> np.ndarray:
-    """Copy with invalid values (0, NaN, inf, negative) set to 0 (float32)."""
-    h, w = values.shape
-    out = np.zeros((h, w), np.float32)
-    for v in range(h):
-        for u in range(w):
-            x = values[v, u]
-            if x > 0.0 and x < np.inf:
-                out[v, u] = x
-    return out
-
-
-@njit(cache=True)
-def _valid(x: float) -> bool:
-    return x > 0.0 and x < np.inf
-
-
-@njit(cache=True)
-def _grad(c: float, prev: float, nxt: float) -> float:
-    """Central difference, one-sided at an invalid neighbour, NaN if both are invalid."""
-    pv = _valid(prev)
-    nv = _valid(nxt)
-    if pv and nv:
-        return (nxt - prev) / 2.0
-    if nv:
-        return nxt - c
-    if pv:
-        return c - prev
-    return np.nan
-
-
-@njit(cache=True, parallel=True)
-def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
-    """(3, H, W) float32 SNE normals (see the module docstring).
-
-    Parallel over rows (the one geometry kernel where a second thread pays:
-    8 neighbour candidates per pixel). The disparity (0 = invalid) and the
-    3-D points up to the common factor ``fx B`` (``Z = 1 / d``,
-    ``X = (u - cx) / fx Z``, ``Y = (v - cy) / fy Z``, NaN = invalid) are
-    first written into arrays with a one-pixel invalid border, so the
-    neighbour loops need no bounds checks.
-    """
-    h, w = disp.shape
-    xr = np.empty(w)
-    for u in range(w):
-        xr[u] = (u - cx) / fx
-    dp = np.zeros((h + 2, w + 2))
-    px = np.full((h + 2, w + 2), np.nan)
-    py = np.full((h + 2, w + 2), np.nan)
-    pz = np.full((h + 2, w + 2), np.nan)
-    for v in prange(h):
-        yr = (v - cy) / fy
-        for u in range(w):
-            d = np.float64(disp[v, u])
-            if _valid(d):
-                z = 1.0 / d
-                dp[v + 1, u + 1] = d
-                px[v + 1, u + 1] = xr[u] * z
-                py[v + 1, u + 1] = yr * z
-                pz[v + 1, u + 1] = z
-    out = np.zeros((3, h, w), np.float32)
-    for v in prange(h):
-        yr = (v - cy) / fy
-        r = v + 1
-        for u in range(w):
-            c = u + 1
-            d = dp[r, c]
-            if d == 0.0:
-                continue
-            gx = _grad(d, dp[r, c - 1], dp[r, c + 1])
-            gy = _grad(d, dp[r - 1, c], dp[r + 1, c])
-            if gx != gx or gy != gy:
-                continue
-            nx = fx * gx
-            ny = fy * gy
-            x = px[r, c]
-            y = py[r, c]
-            z = pz[r, c]
-            # candidate j is (nx, ny, nz_j) / |.| with nz_j = -q_j / dz_j; scaled by dz_j it
-            # is sign(dz_j) (nx |dz_j|, ny |dz_j|, -q_j sign(dz_j)) / sqrt(nxy2 dz_j^2 + q_j^2):
-            # one square root and one division per neighbour
-            sxy = 0.0                         # sum of |dz_j| / norm_j: x and y of the sum
-            az = 0.0
-            nxy2 = nx * nx + ny * ny
-            for rr in range(r - 1, r + 2):
-                for cc in range(c - 1, c + 2):
-                    ddz = pz[rr, cc] - z
-                    if not (ddz != 0.0):      # the pixel itself, invalid pixels, the border
-                        continue
-                    q = nx * (px[rr, cc] - x) + ny * (py[rr, cc] - y)
-                    norm = math.sqrt(nxy2 * ddz * ddz + q * q)
-                    if norm > 0.0 and norm < np.inf:
-                        inv = 1.0 / norm
-                        sxy += abs(ddz) * inv
-                        az -= (q if ddz > 0.0 else -q) * inv
-            ax = nx * sxy
-            ay = ny * sxy
-            norm = math.sqrt(ax * ax + ay * ay + az * az)
-            if norm > 0.0:
-                ax /= norm
-                ay /= norm
-                az /= norm
-            elif nx == 0.0 and ny == 0.0:
-                az = -1.0
-            else:
-                continue
-            if ax * xr[u] + ay * yr + az > 0.0:
-                ax, ay, az = -ax, -ay, -az
-            out[0, v, u] = ax
-            out[1, v, u] = ay
-            out[2, v, u] = az
-    return out
-
-
-@njit(cache=True)
-def _elevation(disp: np.ndarray, p0: float, pu: float, pv: float, cam_h: float) -> np.ndarray:
-    """(H, W) float32 ``cam_h (d - f) / d`` on valid pixels, 0 elsewhere."""
-    h, w = disp.shape
-    out = np.zeros((h, w), np.float32)
-    for v in range(h):
-        base = p0 + pv * v
-        for u in range(w):
-            d = np.float64(disp[v, u])
-            if _valid(d):
-                out[v, u] = cam_h * (d - (base + pu * u)) / d
-    return out
-
-
-@njit(cache=True)
-def _angle_to_up(disp: np.ndarray, normals: np.ndarray, ux: float, uy: float,
-                 uz: float) -> np.ndarray:
-    """(H, W) float32 ``acos(n . up)`` where the pixel is valid and has a normal, else 0."""
-    h, w = disp.shape
-    out = np.zeros((h, w), np.float32)
-    for v in range(h):
-        for u in range(w):
-            nx = np.float64(normals[0, v, u])
-            ny = np.float64(normals[1, v, u])
-            nz = np.float64(normals[2, v, u])
-            if _valid(np.float64(disp[v, u])) and (nx != 0.0 or ny != 0.0 or nz != 0.0):
-                c = nx * ux + ny * uy + nz * uz
-                out[v, u] = math.acos(min(1.0, max(-1.0, c)))
-    return out
 
 
 # ----------------------------------------------------------------------------- public API
@@ -402,17 +245,21 @@ def hha(disparity: np.ndarray, intrinsics: Intrinsics, dt: DTResult, *,
     Returns:
         (3, H, W) float32: disparity (px), height above ground (m), angle
         between the normal and the ground's up direction (rad, [0, pi]).
+
+    Raises:
+        ValueError: ``normals`` is not (3, H, W) of the disparity's size.
     """
     disp = _check_disparity(disparity)
     if normals is None:
         normals = surface_normals(disp, intrinsics, device=device)
-    up, _ = ground_plane(dt, intrinsics)
-    out = np.empty((3,) + disp.shape, np.float32)
-    out[0] = _sanitize(disp)
-    out[1] = elevation(disp, intrinsics, dt)
-    out[2] = _angle_to_up(disp, np.ascontiguousarray(normals, dtype=np.float32),
-                          float(up[0]), float(up[1]), float(up[2]))
-    return out
+    normals = np.asarray(normals)
+    if normals.shape != (3,) + disp.shape:
+        raise ValueError(f"normals must be (3, H, W) = {(3,) + disp.shape}, got {normals.shape}")
+    up, cam_h = ground_plane(dt, intrinsics)
+    p0, pu, pv = dt.plane
+    return _hha(disp, np.ascontiguousarray(normals, dtype=np.float32), p0, pu, pv,
+                cam_h if math.isfinite(cam_h) else 0.0, float(up[0]), float(up[1]),
+                float(up[2]))
 
 
 def compute_modality(name: str, disparity: np.ndarray, intrinsics: Intrinsics, *,

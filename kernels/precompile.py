@@ -38,11 +38,11 @@ def _sample_frame() -> tuple[np.ndarray, Any]:
 def _dispatchers() -> dict[str, list[str]]:
     from numba.core.registry import CPUDispatcher
 
-    from kernels import modalities
+    from kernels import modalities_cpu
     from kernels.transform import cpu
 
     out: dict[str, list[str]] = {}
-    for module in (cpu, modalities):
+    for module in (cpu, modalities_cpu):
         for name, obj in sorted(vars(module).items()):
             if isinstance(obj, CPUDispatcher) and obj.signatures:   # helpers inlined in
                 out[f"{module.__name__}.{name}"] = [str(sig) for sig in obj.signatures]

@@ -1,8 +1,8 @@
 """The DT's CPU kernels (numba, ``@njit(cache=True)``) and the CPU backend.
 
-Stage 1 (``_vdisparity``), the Hough scoring and cell extraction of stage 2
-(``_hough_scores``, ``_hough_cells``, used by ``road_line.py``), the strip
-votes of stage 3 (``_strip_votes``), the road sums of stages 3-4
+Stage 1 (``_vdisparity``), the Hough search of stage 2 (``_hough_search``
+over ``_hough_cells``, used by ``road_line.py``), the strip votes and the
+strips' line of stage 3 (``_strip_votes``, ``_strip_fit``), the road sums of stages 3-4
 (``_road_sums``) and the transform of stage 5 (``_apply``); see
 ``kernels/transform/__init__.py`` for the stages. :class:`CpuBackend` puts
 them behind the interface the driver uses (``driver.Backend``);
@@ -58,34 +58,67 @@ def _vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float,
 
 
 @njit(cache=True)
-def _hough_scores(cell_v: np.ndarray, cell_b: np.ndarray, cell_w: np.ndarray,
-                  ks: np.ndarray, slopes: np.ndarray, inv_bin: float, rows: int,
-                  n_bins: int, win: int) -> tuple[np.ndarray, np.ndarray]:
-    """Best intercept bin and score per slope index in ``ks``."""
-    n = ks.shape[0]
-    best_e = np.zeros(n, np.int64)
-    best_s = np.full(n, -1.0)
-    for i in range(n):
-        k = ks[i]
-        s_bin = slopes[k] * inv_bin
-        acc = np.zeros(n_bins + 1, np.int64)
-        for j in range(cell_v.shape[0]):
-            x = (cell_b[j] + 0.5) + s_bin * (rows - 1 - cell_v[j])
-            e = int(math.floor(x))
-            if e >= 0 and e < n_bins:
-                acc[e] += cell_w[j]
-        # prefix sums: csum[e] = sum(acc[:e])
-        csum = np.zeros(n_bins + 1, np.int64)
-        for e in range(n_bins):
-            csum[e + 1] = csum[e] + acc[e]
-        for e in range(n_bins):
-            lo = max(e - win, 0)
-            hi = min(e + win + 1, n_bins)
-            score = (csum[hi] - csum[lo]) * slopes[k]
-            if score > best_s[i]:
-                best_s[i] = score
-                best_e[i] = e
-    return best_e, best_s
+def _slope_peak(cell_v: np.ndarray, cell_b: np.ndarray, cell_w: np.ndarray, slope: float,
+                inv_bin: float, rows: int, n_bins: int, win: int, acc: np.ndarray
+                ) -> tuple[int, int]:
+    """(intercept bin, window count) of the best window at one slope (first maximum).
+
+    Every cell votes with its count for the bin of the line at the bottom row,
+    ``floor((b + 0.5) + slope / bin_width (rows - 1 - v))``; a window is the
+    ``2 win + 1`` bins around a bin (clipped). ``acc``: (n_bins + 1,) int64
+    scratch. The score of stage 2 is the count times the slope (> 0), so the
+    first maximum of the count is the first maximum of the score.
+    """
+    s_bin = slope * inv_bin
+    acc[:] = 0
+    for j in range(cell_v.shape[0]):
+        x = (cell_b[j] + 0.5) + s_bin * (rows - 1 - cell_v[j])
+        e = int(math.floor(x))
+        if e >= 0 and e < n_bins:
+            acc[e] += cell_w[j]
+    window = 0                           # count of bins [e - win, e + win], clipped
+    for b in range(min(win, n_bins)):
+        window += acc[b]
+    best_e, best = 0, -1
+    for e in range(n_bins):
+        if e + win < n_bins:
+            window += acc[e + win]
+        if e - win - 1 >= 0:
+            window -= acc[e - win - 1]
+        if window > best:
+            best = window
+            best_e = e
+    return best_e, best
+
+
+@njit(cache=True)
+def _hough_search(hist: np.ndarray, min_cell: int, slopes: np.ndarray, inv_bin: float,
+                  coarse_step: int, win: int) -> tuple[int, int, float]:
+    """Stage 2's coarse-to-fine search: (slope index, intercept bin, score); index -1: no cell.
+
+    The coarse pass scores every ``coarse_step``-th slope of ``slopes``
+    ((n_slopes,) float64, pixels per row), the fine pass every slope within
+    ``coarse_step - 1`` of the best; ties go to the smaller slope, then the
+    smaller intercept (the first maximum).
+    """
+    cv, cb, cw = _hough_cells(hist, min_cell)
+    if cv.shape[0] == 0:
+        return -1, 0, 0.0
+    rows, n_bins = hist.shape
+    n = slopes.shape[0]
+    acc = np.empty(n_bins + 1, np.int64)
+    best_k, best_e, best_s = 0, 0, -math.inf
+    for k in range(0, n, coarse_step):
+        e, count = _slope_peak(cv, cb, cw, slopes[k], inv_bin, rows, n_bins, win, acc)
+        if count * slopes[k] > best_s:
+            best_k, best_e, best_s = k, e, count * slopes[k]
+    centre = best_k
+    best_s = -math.inf
+    for k in range(max(0, centre - coarse_step + 1), min(n, centre + coarse_step)):
+        e, count = _slope_peak(cv, cb, cw, slopes[k], inv_bin, rows, n_bins, win, acc)
+        if count * slopes[k] > best_s:
+            best_k, best_e, best_s = k, e, count * slopes[k]
+    return best_k, best_e, best_s
 
 
 @njit(cache=True)
@@ -225,6 +258,168 @@ def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d
                 if e < n_bins:
                     acc[strip[u], e] += 1
     return acc
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of ``a[lo:lo + n]`` for ``n <= 128`` (one block, no split)."""
+    if n < 8:
+        s = 0.0
+        for i in range(lo, lo + n):
+            s += a[i]
+        return s
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s += a[lo + i]
+        i += 1
+    return s
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """Sum of ``a[lo:lo + n]`` (float64) in numpy's pairwise order, so results equal ``.sum()``.
+
+    numpy: under 8 values a loop; up to 128, 8 interleaved partial sums then a
+    tree (:func:`_block_sum`); above, the two halves (cut at a multiple of 8)
+    summed recursively and added. The recursion runs on an explicit stack
+    (numba's cache cannot load a recursive function: it crashed).
+    """
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    size = 128
+    f_lo = np.empty(size, np.int64)          # frames: range, stage (0 new, 1 left done)
+    f_n = np.empty(size, np.int64)
+    f_stage = np.zeros(size, np.int64)
+    f_left = np.zeros(size)
+    f_lo[0], f_n[0], top = lo, n, 1
+    value = 0.0
+    while top > 0:
+        i = top - 1
+        if f_n[i] <= 128 or f_stage[i] == 2:
+            value = _block_sum(a, f_lo[i], f_n[i]) if f_n[i] <= 128 else value
+            top -= 1
+            if top > 0:                        # hand the value to the parent frame
+                p = top - 1
+                if f_stage[p] == 0:
+                    f_left[p] = value
+                    f_stage[p] = 1
+                else:
+                    value = f_left[p] + value
+                    f_stage[p] = 2
+            continue
+        half = f_n[i] // 2
+        half -= half % 8
+        if f_stage[i] == 0:
+            f_lo[top], f_n[top], f_stage[top] = f_lo[i], half, 0
+        else:
+            f_lo[top], f_n[top], f_stage[top] = f_lo[i] + half, f_n[i] - half, 0
+        top += 1
+    return value
+
+
+@njit(cache=True)
+def _masked_sum(a: np.ndarray, b: np.ndarray, c: np.ndarray, keep: np.ndarray,
+                buf: np.ndarray) -> float:
+    """numpy's ``(a * b * c)[keep].sum()`` of (k,) float64 arrays (``buf``: (k,) scratch)."""
+    n = 0
+    for k in range(a.shape[0]):
+        if keep[k]:
+            buf[n] = a[k] * b[k] * c[k]
+            n += 1
+    return _pairwise_sum(buf, 0, n)
+
+
+@njit(cache=True)
+def _strip_peaks(acc: np.ndarray, win: int, bin_width: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per strip the votes of the best ``2 win + 1``-bin window and its centroid, pixels.
+
+    ``acc``: (n_strips, n_bins) int64 votes. Returns (n_strips,) float64
+    votes and centres; the centroid of bins ``b`` weighted by their votes is
+    at the bins' centres ``(b + 0.5) bin_width`` (first maximum on ties).
+    """
+    k_strips, n_bins = acc.shape
+    votes = np.empty(k_strips)
+    centre = np.empty(k_strips)
+    buf = np.empty(2 * win + 1)
+    for k in range(k_strips):
+        window = 0
+        for b in range(min(win, n_bins)):
+            window += acc[k, b]
+        peak, best = 0, -1
+        for e in range(n_bins):
+            if e + win < n_bins:
+                window += acc[k, e + win]
+            if e - win - 1 >= 0:
+                window -= acc[k, e - win - 1]
+            if window > best:
+                best = window
+                peak = e
+        lo, hi = max(peak - win, 0), min(peak + win + 1, n_bins)
+        weight = 0
+        for b in range(lo, hi):
+            buf[b - lo] = (b + 0.5) * acc[k, b]
+            weight += acc[k, b]
+        centre[k] = _pairwise_sum(buf, 0, hi - lo) / max(weight, 1) * bin_width
+        votes[k] = best
+    return votes, centre
+
+
+@njit(cache=True)
+def _strip_fit(acc: np.ndarray, w: int, win: int, bin_width: float, line_tol: float
+               ) -> tuple[bool, float, float]:
+    """Stage 3's weighted line through the strips' vote peaks: (ok, p_bottom, pu).
+
+    See ``road_line._strip_plane`` (the interpretation). Sums in numpy's
+    order (:func:`_masked_sum`), so the result is that of the numpy form it
+    replaced, bit for bit.
+    """
+    k_strips = acc.shape[0]
+    votes, centre = _strip_peaks(acc, win, bin_width)
+    uc = np.empty(k_strips)
+    ones = np.ones(k_strips)
+    buf = np.empty(k_strips)
+    best = 0.0
+    for k in range(k_strips):
+        first = (k * w + k_strips - 1) // k_strips
+        last = ((k + 1) * w + k_strips - 1) // k_strips - 1
+        uc[k] = (first + last) / 2.0 - (w - 1) / 2.0
+        best = max(best, votes[k])
+    keep = np.empty(k_strips, np.bool_)
+    for k in range(k_strips):
+        keep[k] = best > 0 and votes[k] >= 0.25 * best
+    p_bottom, pu, ok = 0.0, 0.0, False
+    for _ in range(2):
+        if keep.sum() < 2:
+            return False, 0.0, 0.0
+        sw = _masked_sum(votes, ones, ones, keep, buf)
+        su = _masked_sum(votes, uc, ones, keep, buf)
+        suu = _masked_sum(votes, uc, uc, keep, buf)
+        sd = _masked_sum(votes, centre, ones, keep, buf)
+        sud = _masked_sum(votes, uc, centre, keep, buf)
+        det = sw * suu - su * su
+        if not det > 0:
+            return False, 0.0, 0.0
+        pu = (sw * sud - su * sd) / det
+        p_bottom = (sd - pu * su) / sw
+        ok = True
+        for k in range(k_strips):
+            keep[k] = keep[k] and abs(centre[k] - (p_bottom + pu * uc[k])) <= 2 * line_tol
+    return ok, p_bottom, pu
 
 
 # ----------------------------------------------------------------------------- backend

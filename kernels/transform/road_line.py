@@ -20,37 +20,25 @@ from typing import Any
 
 import numpy as np
 
-from kernels.transform.cpu import _hough_cells, _hough_scores
+from kernels.transform.cpu import _hough_search, _strip_fit
 from kernels.transform.options import DTOptions
 
 __all__ = ["coarse_plane"]
 
 
 def _hough_line(hist: np.ndarray, opts: DTOptions) -> tuple[float, float] | None:
-    """Road line (c0, c1) of the v-disparity image, or None without votes."""
-    cv, cb, cw = _hough_cells(hist, opts.min_cell_count)
-    if cv.shape[0] == 0:
-        return None
-    rows, n_bins = hist.shape
+    """Road line (c0, c1) of the v-disparity image, or None without votes.
+
+    The search runs in one numba kernel (``cpu._hough_search``).
+    """
     slopes = opts.slope_grid()
-    inv_bin = 1.0 / opts.bin_width
-    coarse = np.arange(0, opts.n_slopes, opts.coarse_step, dtype=np.int64)
-    k, e, score = _pick(coarse, *_hough_scores(cv, cb, cw, coarse, slopes, inv_bin, rows,
-                                               n_bins, opts.window_bins))
-    fine = np.arange(max(0, k - opts.coarse_step + 1), min(opts.n_slopes, k + opts.coarse_step),
-                     dtype=np.int64)
-    k, e, score = _pick(fine, *_hough_scores(cv, cb, cw, fine, slopes, inv_bin, rows, n_bins,
-                                             opts.window_bins))
-    if score <= 0:
+    k, e, score = _hough_search(hist, opts.min_cell_count, slopes, 1.0 / opts.bin_width,
+                                opts.coarse_step, opts.window_bins)
+    if k < 0 or score <= 0:
         return None
     c1 = float(slopes[k])
-    c0 = (e + 0.5) * opts.bin_width - c1 * (rows - 1)
+    c0 = (e + 0.5) * opts.bin_width - c1 * (hist.shape[0] - 1)
     return c0, c1
-
-
-def _pick(ks: np.ndarray, best_e: np.ndarray, best_s: np.ndarray) -> tuple[int, int, float]:
-    i = int(np.argmax(best_s))            # first maximum: smallest slope wins ties
-    return int(ks[i]), int(best_e[i]), float(best_s[i])
 
 
 def _strip_plane(acc: np.ndarray, c1: float, shape: tuple[int, int], opts: DTOptions
@@ -62,39 +50,12 @@ def _strip_plane(acc: np.ndarray, c1: float, shape: tuple[int, int], opts: DTOpt
     at least a quarter of the best strip's votes are fitted with a weighted
     line ``d_bottom(u) = p_bottom + pu (u - (W-1)/2)`` (weights = votes),
     strips off it by more than ``2 line_tolerance`` are dropped and the line
-    refitted. None when fewer than two strips agree.
+    refitted. None when fewer than two strips agree. Runs in one numba
+    kernel (``cpu._strip_fit``; ``acc``: (n_strips, n_bins) int64 votes).
     """
-    h, w = shape
-    k_strips, n_bins = acc.shape
-    win = opts.window_bins
-    csum = np.concatenate([np.zeros((k_strips, 1), np.int64), np.cumsum(acc, axis=1)], axis=1)
-    lo = np.clip(np.arange(n_bins) - win, 0, n_bins)
-    hi = np.clip(np.arange(n_bins) + win + 1, 0, n_bins)
-    scores = csum[:, hi] - csum[:, lo]
-    peaks = np.argmax(scores, axis=1)
-    votes = scores[np.arange(k_strips), peaks].astype(np.float64)
-    centre = np.empty(k_strips)
-    for k in range(k_strips):
-        bins = np.arange(lo[peaks[k]], hi[peaks[k]])
-        weight = acc[k, bins]
-        centre[k] = ((bins + 0.5) * weight).sum() / max(int(weight.sum()), 1) * opts.bin_width
-    first = (np.arange(k_strips) * w + k_strips - 1) // k_strips
-    last = (np.arange(1, k_strips + 1) * w + k_strips - 1) // k_strips - 1
-    uc = (first + last) / 2.0 - (w - 1) / 2.0
-    keep = votes >= 0.25 * votes.max() if votes.max() > 0 else np.zeros(k_strips, bool)
-    fit = None
-    for _ in range(2):
-        if keep.sum() < 2:
-            return None
-        sw, su, suu = votes[keep].sum(), (votes * uc)[keep].sum(), (votes * uc * uc)[keep].sum()
-        sd, sud = (votes * centre)[keep].sum(), (votes * uc * centre)[keep].sum()
-        det = sw * suu - su * su
-        if not det > 0:
-            return None
-        pu = (sw * sud - su * sd) / det
-        fit = ((sd - pu * su) / sw, pu)
-        keep = keep & (np.abs(centre - (fit[0] + pu * uc)) <= 2 * opts.line_tolerance)
-    return fit
+    ok, p_bottom, pu = _strip_fit(np.ascontiguousarray(acc, dtype=np.int64), int(shape[1]),
+                                  opts.window_bins, opts.bin_width, opts.line_tolerance)
+    return (p_bottom, pu) if ok else None
 
 
 def host_road_line(hist: np.ndarray, count: int, opts: DTOptions

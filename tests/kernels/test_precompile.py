@@ -27,7 +27,7 @@ import kernels
 kernels.configure_cache(sys.argv[1])
 report = kernels.precompile(cuda=False)
 from numba.core.registry import CPUDispatcher
-from kernels import modalities
+from kernels import modalities_cpu
 from kernels.transform import cpu
 from edge.data.synthetic import SceneConfig, render_scene
 frame = render_scene(SceneConfig(height=320, width=480), 3, right=False)
@@ -35,7 +35,7 @@ for name in kernels.MODALITY_CHANNELS:
     kernels.compute_modality(name, frame.disparity, frame.intrinsics, device="cpu")
 kernels.transform_disparity(frame.disparity, roll=0.02, device="cpu")
 stats = {}
-for module in (cpu, modalities):
+for module in (cpu, modalities_cpu):
     for name, obj in vars(module).items():
         if isinstance(obj, CPUDispatcher) and obj.signatures:
             s = obj.stats
@@ -73,9 +73,10 @@ def test_precompile_reports_float32_signatures_of_every_kernel(runs):
     report = runs[0]["report"]
     kernels_ = report["kernels"]
     for name in ("kernels.transform.cpu._vdisparity", "kernels.transform.cpu._road_sums",
-                 "kernels.transform.cpu._apply", "kernels.transform.cpu._hough_scores",
-                 "kernels.modalities._normals", "kernels.modalities._elevation",
-                 "kernels.modalities._angle_to_up", "kernels.modalities._reciprocal_scaled"):
+                 "kernels.transform.cpu._apply", "kernels.transform.cpu._hough_search",
+                 "kernels.modalities_cpu._normals", "kernels.modalities_cpu._elevation",
+                 "kernels.modalities_cpu._hha", "kernels.modalities_cpu._padded",
+                 "kernels.modalities_cpu._reciprocal_scaled"):
         assert name in kernels_, name
     assert "float32" in kernels_["kernels.transform.cpu._road_sums"][0]
     assert report["cuda"] is False
