@@ -11,7 +11,10 @@ and of each modality, then the first-call cost of a fresh process: cold
 
 The machine is shared: the load average at start and end is printed; numba's
 OpenMP threads stall when another process holds a core, so compare medians
-only on a quiet machine (the minimum is the uncontended cost).
+only on a quiet machine (the minimum is the uncontended cost). The CPU model
+and ISA are printed first, and after each size a table of issue 17's targets
+(DT <= 1.0 ms and >= 10x numpy at 320x480, normals >= 2x the baseline below,
+HHA faster than numpy), judged on the minimum and on the thread CPU median.
 """
 
 from __future__ import annotations
@@ -32,6 +35,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+# SNE normals at 320x480 before issue 17 (commit 37769c4, the parallel float64 kernel):
+# minimum and thread-CPU median, ms, AMD EPYC (AVX-512 VNNI), 2 cores, 1 numba thread
+# (2 threads: 19.8 / 19.9 under load ~3), measured side by side with this version
+NORMALS_BASELINE_MS = {"min": 10.9, "cpu": 11.6}
 
 FIRST_CALL = """
 import json, sys, time
@@ -186,6 +194,28 @@ def bench_render(runs: int) -> list[tuple[str, float, float]]:
     return rows
 
 
+def _targets(rows: list[tuple]) -> list[tuple[str, str, str, str]]:
+    """(target, wanted, achieved on min / CPU median, met) of issue 17 for one size."""
+    by = {r[0]: r for r in rows}
+    out = []
+    _, _, med, low, cpu, ref = by["DT total"]
+    out.append(("DT time, ms", "<= 1.0", f"{low:.3f} / {cpu:.3f}", _met(low <= 1.0, cpu <= 1.0)))
+    out.append(("DT vs numpy", ">= 10x", f"{ref / low:.1f}x / {ref / cpu:.1f}x",
+                _met(ref / low >= 10, ref / cpu >= 10)))
+    _, _, med, low, cpu, ref = by["normals (SNE)"]
+    base = NORMALS_BASELINE_MS
+    out.append(("normals vs baseline", ">= 2x", f"{base['min'] / low:.1f}x / "
+                f"{base['cpu'] / cpu:.1f}x", _met(base["min"] / low >= 2, base["cpu"] / cpu >= 2)))
+    _, _, med, low, cpu, ref = by["HHA (given normals)"]
+    out.append(("HHA vs numpy", "> 1x", f"{ref / low:.1f}x / {ref / cpu:.1f}x",
+                _met(ref / low > 1, ref / cpu > 1)))
+    return out
+
+
+def _met(on_min: bool, on_cpu: bool) -> str:
+    return "yes" if on_min and on_cpu else ("on the minimum only" if on_min else "no")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -200,6 +230,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         numba.set_num_threads(args.threads)
     sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
+    from calibration.int8.report import _cpu_flags
+    from edge.profile.environment import cpu_model
+
+    print(f"CPU: {cpu_model()} ({', '.join(_cpu_flags()) or 'no AVX2'}), {os.cpu_count()} "
+          "cores")
     print(f"numba {numba.__version__}, {numba.get_num_threads()} threads, "
           f"load average at start {os.getloadavg()[0]:.2f}; {args.runs} runs (reference "
           f"{args.ref_runs})")
@@ -217,6 +252,12 @@ def main(argv: list[str] | None = None) -> int:
         _, iters, droll, _, _, dtd = rows[-1]
         print(f"\nDT refinements {iters}; |roll - reference| = {droll:.1e} rad, "
               f"max |T-Disp - reference| = {dtd:.1e} px")
+        if (h, w) == (320, 480):
+            print("\nissue 17 targets at 320x480 (numba min / numba CPU median; numpy median):\n")
+            print("| target | wanted | achieved | met |")
+            print("|---|---|---:|---|")
+            for target in _targets(rows[:-1]):
+                print("| " + " | ".join(target) + " |")
         if not args.no_first_call:
             print(f"\nfirst call of a fresh process ({h}x{w}), ms:\n")
             print("| case | first frame | second frame | precompile() | whole process |")

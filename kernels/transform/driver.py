@@ -129,9 +129,13 @@ def _check_disparity(disparity: Any) -> np.ndarray:
     )
 
 
+_DEFAULT_OPTIONS = DTOptions()      # frozen: shared by every call without options (its
+                                    # validation costs ~20 us, a fifth of a refit)
+
+
 def _resolve_options(options: Any, delta: float | None, overrides: dict[str, Any]
                      ) -> DTOptions:
-    opts = options if options is not None else DTOptions()
+    opts = options if options is not None else _DEFAULT_OPTIONS
     if not isinstance(opts, DTOptions):
         raise TypeError(f"options must be a DTOptions, got {type(opts).__name__}")
     if delta is not None:
@@ -301,7 +305,6 @@ def _anneal(frame: _Frame, q0: float, pu: float, pv: float) -> tuple[_Fit | None
     opts, roll = frame.opts, frame.roll
     stride = opts.fit_stride
     u0, v0 = frame.centre
-    corners = np.array([[-u0, -v0], [u0, -v0], [-u0, v0], [u0, v0]])
     tol, ratio = opts.line_tolerance, 1.0     # window; noise std it keeps (coarse: none)
     k_used = math.inf                         # window of the current fit, in sigmas
     fit = None
@@ -315,8 +318,8 @@ def _anneal(frame: _Frame, q0: float, pu: float, pv: float) -> tuple[_Fit | None
             break                               # keep the previous fit
         theta, q0_new, a1, msr = new
         pu_new, pv_new = -a1 * math.sin(theta), a1 * math.cos(theta)
-        moved = float(np.max(np.abs((q0_new - q0) + corners[:, 0] * (pu_new - pu)
-                                    + corners[:, 1] * (pv_new - pv))))
+        moved = max(abs((q0_new - q0) + cu * (pu_new - pu) + cv * (pv_new - pv))
+                    for cu, cv in ((-u0, -v0), (u0, -v0), (-u0, v0), (u0, v0)))
         q0, pu, pv = q0_new, pu_new, pv_new
         fit = _Fit(q0, pu, pv, theta, a1, math.sqrt(msr) / ratio, int(sums[0]), it)
         if it == opts.refine_iterations or (
