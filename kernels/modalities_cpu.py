@@ -13,7 +13,7 @@ columns: no early exits, selects instead of branches, ``error_model="numpy"``
 (numba's default Python error model adds a ZeroDivisionError branch to every
 float division, which keeps the loop scalar). All serial, like the DT's
 kernels (``kernels/transform/cpu.py``): vectorised, the normals take
-0.7 ms and HHA 0.2 ms at 320x480 on one core, while a ``parallel=True``
+0.5-0.7 ms and HHA 0.2 ms at 320x480 on one core, while a ``parallel=True``
 region on this 2-core machine shared with other work cost 4-12 ms per call
 (measured with ``tools/bench_kernels.py``, AMD EPYC, load ~3).
 
@@ -254,17 +254,20 @@ def _hha(disp: np.ndarray, normals: np.ndarray, p0: float, pu: float, pv: float,
     """
     h, w = disp.shape
     out = np.empty((3, h, w), np.float32)
+    # two loops per row: each stores to few enough arrays for LLVM's runtime alias
+    # checks (8 at most), so both vectorise; one loop over all three channels stays scalar
     for v in range(h):
         base = p0 + pv * v
         for u in range(w):
             d = np.float64(disp[v, u])
-            valid = d > 0.0 and d < np.inf
+            out[0, v, u] = d if d > 0.0 and d < np.inf else 0.0
+            out[1, v, u] = _height(d, base + pu * u, cam_h)
+        for u in range(w):
+            d = np.float64(disp[v, u])
             nx = np.float64(normals[0, v, u])
             ny = np.float64(normals[1, v, u])
             nz = np.float64(normals[2, v, u])
             c = min(1.0, max(-1.0, nx * ux + ny * uy + nz * uz))
             has_n = nx != 0.0 or ny != 0.0 or nz != 0.0
-            out[0, v, u] = d if valid else 0.0
-            out[1, v, u] = _height(d, base + pu * u, cam_h)
-            out[2, v, u] = _acos(c) if valid and has_n else 0.0
+            out[2, v, u] = _acos(c) if d > 0.0 and d < np.inf and has_n else 0.0
     return out

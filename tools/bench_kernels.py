@@ -38,8 +38,8 @@ sys.path.insert(0, str(ROOT))
 
 # SNE normals at 320x480 before issue 17 (commit 37769c4, the parallel float64 kernel):
 # minimum and thread-CPU median, ms, AMD EPYC (AVX-512 VNNI), 2 cores, 1 numba thread
-# (2 threads: 19.8 / 19.9 under load ~3), measured side by side with this version
-NORMALS_BASELINE_MS = {"min": 10.9, "cpu": 11.6}
+# (2 threads: 72.0 / 19.9), load average 12-14, run alternately with this version
+NORMALS_BASELINE_MS = {"min": 15.7, "cpu": 15.5}
 
 FIRST_CALL = """
 import json, sys, time

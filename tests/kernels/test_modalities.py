@@ -198,3 +198,23 @@ def test_coefficient_of_variation():
         kernels.coefficient_of_variation(feat, mask[:10])
     with pytest.raises(TypeError, match="bool"):
         kernels.coefficient_of_variation(feat, mask.astype(np.uint8))
+
+
+def test_hha_angle_polynomial_is_within_2e8_of_acos(noisy):
+    """The fused HHA kernel's acos (Abramowitz & Stegun 4.4.46) against numpy's arccos."""
+    intr = noisy.intrinsics
+    dt = kernels.transform_disparity(noisy.disparity, device="cpu")
+    up, _ = kernels.modalities.ground_plane(dt, intr)
+    h, w = 64, 1000
+    c = np.linspace(-1.0, 1.0, h * w)
+    # unit normals whose dot product with up sweeps [-1, 1]
+    side = np.cross(up, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    n = (c[:, None] * up + np.sqrt(1.0 - c * c)[:, None] * side).T.reshape(3, h, w)
+    n = n.astype(np.float32)
+    disp = np.full((h, w), 5.0, np.float32)
+    got = kernels.hha(disp, intr, dt, normals=n)[2].astype(np.float64)
+    want = np.arccos(np.clip(np.tensordot(up, n.astype(np.float64), axes=1), -1.0, 1.0))
+    assert np.abs(got - want).max() <= 2.4e-7        # float32 rounding of the angle
+    with pytest.raises(ValueError, match="normals"):
+        kernels.hha(disp, intr, dt, normals=n[:2])

@@ -301,3 +301,28 @@ def test_float64_input_is_accepted_as_float32(scenes):
     a = kernels.transform_disparity(d, device="cpu")
     b = kernels.transform_disparity(d.astype(np.float64), device="cpu")
     assert a.roll == b.roll and np.array_equal(a.tdisp, b.tdisp)
+
+
+def test_pairwise_sum_equals_numpys_sum_bit_for_bit():
+    from kernels.transform.cpu import _pairwise_sum
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 7, 8, 9, 127, 128, 129, 255, 256, 300, 1000, 4097):
+        a = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, size=n)   # rounding-sensitive
+        assert _pairwise_sum(a, 0, n) == a.sum(), n
+        assert _pairwise_sum(a, n // 3, n - n // 3) == a[n // 3:].sum(), n
+
+
+@pytest.mark.parametrize("strips", [2, 4, 9, 16])
+def test_strip_plane_equals_reference(strips):
+    from kernels.transform.road_line import _strip_plane
+
+    frame = render_scene(SceneConfig(height=375, width=1242), 8, right=False)   # -4.9 deg
+    opts = kernels.DTOptions(roll_strips=strips)
+    c1 = ref.hough_line_ref(ref.vdisparity_ref(frame.disparity, opts, 2), opts)[1]
+    votes = ref.strip_votes_ref(frame.disparity, c1, opts, strips, 2)
+    got = _strip_plane(votes, c1, frame.disparity.shape, opts)
+    want = ref.strip_plane_ref(votes, frame.disparity.shape[1], opts)
+    assert got is not None and want is not None
+    assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
+    assert abs(got[1]) > 0.01       # rolled: the bottom-row disparity changes across the image
