@@ -112,6 +112,28 @@ def _candidate(d: np.float32, dn: np.float32, s: np.float32, t: np.float32,
     return a, b
 
 
+@njit(inline="always")
+def _neighbours(pad: np.ndarray, r: int, c: int, d: np.float32, s: np.float32,
+                tx: np.float32, ty: np.float32, nxy2: np.float32) -> tuple:
+    """The 8 neighbours' candidates of padded pixel (r, c) summed: (x/y factor, z).
+
+    ``tx = nx / fx``, ``ty = ny / fy``: neighbour (du, dv) has ``t = du tx + dv ty``
+    (:func:`_candidate`); the z parts enter with a minus (``nz = -q / dZ``).
+    """
+    # written out: a loop over the offsets stays a loop and the column loop scalar (15x)
+    a0, b0 = _candidate(d, pad[r - 1, c - 1], s, -tx - ty, nxy2)
+    a1, b1 = _candidate(d, pad[r - 1, c], s, -ty, nxy2)
+    a2, b2 = _candidate(d, pad[r - 1, c + 1], s, tx - ty, nxy2)
+    a3, b3 = _candidate(d, pad[r, c - 1], s, -tx, nxy2)
+    a4, b4 = _candidate(d, pad[r, c + 1], s, tx, nxy2)
+    a5, b5 = _candidate(d, pad[r + 1, c - 1], s, ty - tx, nxy2)
+    a6, b6 = _candidate(d, pad[r + 1, c], s, ty, nxy2)
+    a7, b7 = _candidate(d, pad[r + 1, c + 1], s, tx + ty, nxy2)
+    sxy = ((((((a0 + a1) + a2) + a3) + a4) + a5) + a6) + a7
+    az = -b0 - b1 - b2 - b3 - b4 - b5 - b6 - b7
+    return sxy, az
+
+
 @njit(cache=True, error_model="numpy")
 def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     """(3, H, W) float32 SNE normals (see ``kernels/modalities.py``) in one fused pass.
@@ -153,35 +175,8 @@ def _normals(disp: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np
             nx = fx32 * gx
             ny = fy32 * gy
             s = nx * xr[u] + ny * yr
-            tx = nx * ifx
-            ty = ny * ify
             nxy2 = nx * nx + ny * ny
-            sxy = zero                  # sum of |e| / norm_j: the x and y of the sum
-            az = zero
-            a, b = _candidate(d, pad[r - 1, c - 1], s, -tx - ty, nxy2)
-            sxy += a
-            az -= b
-            a, b = _candidate(d, pad[r - 1, c], s, -ty, nxy2)
-            sxy += a
-            az -= b
-            a, b = _candidate(d, pad[r - 1, c + 1], s, tx - ty, nxy2)
-            sxy += a
-            az -= b
-            a, b = _candidate(d, pad[r, c - 1], s, -tx, nxy2)
-            sxy += a
-            az -= b
-            a, b = _candidate(d, pad[r, c + 1], s, tx, nxy2)
-            sxy += a
-            az -= b
-            a, b = _candidate(d, pad[r + 1, c - 1], s, ty - tx, nxy2)
-            sxy += a
-            az -= b
-            a, b = _candidate(d, pad[r + 1, c], s, ty, nxy2)
-            sxy += a
-            az -= b
-            a, b = _candidate(d, pad[r + 1, c + 1], s, tx + ty, nxy2)
-            sxy += a
-            az -= b
+            sxy, az = _neighbours(pad, r, c, d, s, nx * ifx, ny * ify, nxy2)
             ax = nx * sxy
             ay = ny * sxy
             n2 = ax * ax + ay * ay + az * az
