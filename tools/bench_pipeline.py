@@ -21,8 +21,32 @@ reported (target <= 5 %).
     python tools/bench_pipeline.py --soak 5000 --size 96x64
     python tools/bench_pipeline.py --soak 2000 --size 96x64 --model tiny.onnx
 
-The machine is shared: the load average at start and end is printed; compare
-figures only on a quiet machine. Not run by CI.
+Matching settings side by side (``--compare "default;downscale=2"``): the
+throughput rounds run the pipeline once per setting after each model-only
+round (the stereo matcher swapped, the model shared); per setting the
+pipeline / model-only ratio of each round (against the model-only round
+before it) is reported as min and median, with the CPU time per frame of
+the geometry stage measured serially (``time.process_time``, all threads)
+and the CPU-bound estimate ``model CPU / (model + geometry + post CPU)``:
+the ratio a saturated machine allows, which the load of other processes
+hardly moves. A setting is ``;``-separated, its keys ``,``-separated:
+``stereo.StereoConfig`` fields (``downscale=2``, ``sgbm_mode=sgbm``,
+``block_size=3``) and ``cv_threads=N`` (``cv2.setNumThreads`` for that
+setting; OpenCV's pool is process-wide).
+
+Matching accuracy (``--matching-accuracy``): rendered 320x480 pairs with
+exact disparity (no noise, no holes) are matched with each setting
+(``--compare``, or a default list): CPU and wall ms per pair (min and
+median), the fraction of truth pixels matched, the bad-pixel rates (> 1 px
+and > 3 px, over the matched pixels, in input-resolution pixels) and the
+geometry-only mode's drivable and anomaly IoU on those disparities.
+
+    python tools/bench_pipeline.py --matching-accuracy --scenes 8
+    python tools/bench_pipeline.py --model e18.onnx --compare "default;downscale=2"
+
+The machine is shared: the CPU, its ISA flags and the load average at start
+and end are printed; compare figures only side by side in one run. Not run
+by CI.
 """
 
 from __future__ import annotations
@@ -36,6 +60,8 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -91,48 +117,172 @@ def _export(height: int, width: int, setup: str, depth: int, out: Path) -> Path:
     return path
 
 
+DEFAULT_VARIANTS = ("default", "sgbm_mode=sgbm", "sgbm_mode=hh4", "block_size=3",
+                    "downscale=2", "downscale=2,block_size=3", "downscale=2,sgbm_mode=sgbm",
+                    "downscale=2,cv_threads=1", "method=bm")
+
+
+def _variants(text: str | None, default: tuple[str, ...]) -> list[str]:
+    return [v.strip() for v in text.split(";") if v.strip()] if text else list(default)
+
+
+def _variant(spec: str) -> tuple[Any, int | None]:
+    """A ``--compare`` setting -> (StereoConfig, OpenCV threads or None)."""
+    from edge.geometry.stereo import StereoConfig
+    from edge.overrides import apply_overrides, parse_set_args
+
+    values = parse_set_args(kv.strip() for kv in spec.split(",") if kv.strip() != "default")
+    cv_threads = values.pop("cv_threads", None)
+    stereo = apply_overrides(StereoConfig(), values, source=f"--compare {spec!r}")
+    return stereo, None if cv_threads is None else int(cv_threads)
+
+
+def _set_cv_threads(n: int | None, default: int) -> None:
+    import cv2
+
+    cv2.setNumThreads(default if n is None else n)
+
+
+def _cpu_ms(fn: Any, items: list[Any], repeats: int = 2) -> float:
+    """CPU milliseconds (all threads of the process) per call of ``fn(item)``."""
+    fn(items[0])
+    c0 = time.process_time()
+    for _ in range(repeats):
+        for item in items:
+            fn(item)
+    return 1e3 * (time.process_time() - c0) / (repeats * len(items))
+
+
 def throughput(args: argparse.Namespace) -> dict[str, Any]:
+    import cv2
+
     from edge.data.synthetic import SceneConfig, render_sequence
+    from edge.geometry.stereo import StereoMatcher
 
     model = Path(args.model) if args.model else _export(
         320, 480, args.setup, args.depth, Path(args.cache))
-    config = PipelineConfig(threads=args.threads)
-    pipe = Pipeline(model, config=config)
+    pipe = Pipeline(model, config=PipelineConfig(threads=args.threads))
     h, w = pipe.metadata.input_height, pipe.metadata.input_width
     frames = list(render_sequence(SceneConfig(height=h, width=w), 0, 8))
     for f in frames:
         f.disparity = f.depth = None                 # the pipeline matches the pair
+    cv_default = cv2.getNumThreads()
+    variants = [(spec, *_variant(spec)) for spec in _variants(args.compare, ("default",))]
+
+    # serial CPU cost per frame of each part (load-robust): model, post, geometry per setting
+    feed = pipe.geometry_stage(frames[0]).feed
+    prepared = [pipe.geometry_stage(f) for f in frames[:4]]
+    model_cpu = _cpu_ms(lambda _: pipe.runner.infer(feed), [0], repeats=4)
+    post_cpu = _cpu_ms(pipe.inference_stage, prepared, repeats=1) - model_cpu
+    geometry_cpu = {}
+    for spec, stereo, cv_threads in variants:
+        _set_cv_threads(cv_threads, cv_default)
+        pipe.matcher = StereoMatcher(stereo)
+        pipe.configure_geometry_thread()
+        geometry_cpu[spec] = _cpu_ms(pipe.geometry_stage, frames[:4])
+    _set_cv_threads(None, cv_default)
 
     # (a) model only, the same feed back to back, and (b) the pipeline (stereo matching, DT,
-    # modality, inference, post, overlapped), in alternating rounds so that the load of a
-    # shared machine drifts over both alike
-    feed = pipe.geometry_stage(frames[0]).feed
-    for _ in range(3):
-        pipe.runner.infer(feed)
+    # modality, inference, post, overlapped) once per setting, in alternating rounds so that
+    # the load of a shared machine drifts over all alike
     run(ReplaySource(frames, 4), pipe, RunOptions(progress=False, drop="none"))   # warm-up
     per_round = max(4, args.frames // args.rounds)
-    pipe_frames, pipe_s, times, summaries = 0, 0.0, [], []
+    times: list[float] = []
+    rows = {spec: {"ratios": [], "frames": 0, "wall_s": 0.0, "summary": None}
+            for spec, _, _ in variants}
+    model_cpu_s = 0.0
     for _ in range(args.rounds):
+        t_round, c0 = time.perf_counter(), time.process_time()
         for _ in range(per_round):
             t0 = time.perf_counter()
             pipe.runner.infer(feed)
             times.append(time.perf_counter() - t0)
-        summary = run(ReplaySource(frames, per_round), pipe,
-                      RunOptions(progress=False, drop="none"))
-        summaries.append(summary)
-        pipe_frames += summary.frames_processed
-        pipe_s += summary.wall_s
+        model_round_fps = per_round / (time.perf_counter() - t_round)
+        model_cpu_s += time.process_time() - c0
+        for spec, stereo, cv_threads in variants:
+            _set_cv_threads(cv_threads, cv_default)
+            pipe.matcher = StereoMatcher(stereo)
+            c0 = time.process_time()
+            summary = run(ReplaySource(frames, per_round), pipe,
+                          RunOptions(progress=False, drop="none"))
+            row = rows[spec]
+            row["cpu_s"] = row.get("cpu_s", 0.0) + time.process_time() - c0
+            row["ratios"].append(summary.frames_processed / summary.wall_s / model_round_fps)
+            row["frames"] += summary.frames_processed
+            row["wall_s"] += summary.wall_s
+            row["summary"] = summary
+        _set_cv_threads(None, cv_default)
     model_fps = len(times) / sum(times)
-    pipeline_fps = pipe_frames / pipe_s
-    summary = summaries[-1]
-    stages = {k: summary.latency_ms[k]["p50"] for k in
-              ("disparity", "geometry", "inference", "post", "total")}
-    serial_ms = sum(stages[k] for k in ("disparity", "geometry", "inference", "post"))
+    out_rows = []
+    for spec, row in rows.items():
+        summary = row["summary"]
+        stages = {k: summary.latency_ms[k]["p50"] for k in
+                  ("disparity", "geometry", "inference", "post", "total")}
+        fps = row["frames"] / row["wall_s"]
+        out_rows.append({
+            "setting": spec, "pipeline_fps": fps, "ratio": fps / model_fps,
+            "ratio_min": min(row["ratios"]), "ratio_median": statistics.median(row["ratios"]),
+            "geometry_cpu_ms": geometry_cpu[spec],
+            "cpu_bound_ratio": model_cpu / (model_cpu + geometry_cpu[spec] + post_cpu),
+            "pipeline_cpu_ms": 1e3 * row["cpu_s"] / row["frames"],
+            "stage_p50_ms": stages, "dropped": summary.dropped_total})
     return {"model": str(model), "size": f"{h}x{w}", "frames": per_round * args.rounds,
             "rounds": args.rounds, "threads": args.threads, "model_fps": model_fps,
-            "model_ms": 1e3 * statistics.median(times), "pipeline_fps": pipeline_fps,
-            "ratio": pipeline_fps / model_fps, "serial_fps": 1e3 / serial_ms,
-            "stage_p50_ms": stages, "dropped": sum(x.dropped_total for x in summaries)}
+            "model_ms": 1e3 * statistics.median(times), "model_ms_min": 1e3 * min(times),
+            "model_cpu_ms": model_cpu, "post_cpu_ms": post_cpu,
+            "model_run_cpu_ms": 1e3 * model_cpu_s / len(times), "cv_threads": cv_default,
+            "rows": out_rows}
+
+
+def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
+    import dataclasses
+
+    import cv2
+
+    from edge.data.synthetic import SceneConfig, render_scene
+    from edge.geometry.stereo import StereoMatcher
+    from edge.metrics.confusion import ConfusionMatrix
+
+    cfg = SceneConfig(height=320, width=480, disparity_noise=0.0, invalid_fraction=0.0)
+    scenes = [render_scene(cfg, seed=s) for s in range(args.scenes)]
+    geo = Pipeline()                                 # geometry-only mode, single frames
+    cv_default = cv2.getNumThreads()
+    rows = []
+    for spec in _variants(args.compare, DEFAULT_VARIANTS):
+        stereo, cv_threads = _variant(spec)
+        _set_cv_threads(cv_threads, cv_default)
+        matcher = StereoMatcher(stereo)
+        matcher.compute(scenes[0].rgb, scenes[0].right)               # build + warm
+        cpu, wall, matched, bad1, bad3 = [], [], 0, 0, 0
+        valid = 0
+        conf = ConfusionMatrix(3)
+        for rep in range(args.repeats):
+            for f in scenes:
+                c0, t0 = time.process_time(), time.perf_counter()
+                d = matcher.compute(f.rgb, f.right)
+                wall.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
+                if rep:
+                    continue
+                truth = f.disparity > 0
+                both = truth & (d > 0)
+                err = np.abs(d[both] - f.disparity[both])
+                valid, matched = valid + int(truth.sum()), matched + int(both.sum())
+                bad1, bad3 = bad1 + int((err > 1).sum()), bad3 + int((err > 3).sum())
+                geo.matcher = matcher
+                result = geo.process_frame(dataclasses.replace(f, disparity=None, depth=None))
+                conf.update(f.label, result.classes)
+        _set_cv_threads(None, cv_default)
+        rows.append({"setting": spec, "params": matcher.params,
+                     "cpu_ms_min": 1e3 * min(cpu), "cpu_ms_median": 1e3 * statistics.median(cpu),
+                     "wall_ms_min": 1e3 * min(wall),
+                     "wall_ms_median": 1e3 * statistics.median(wall),
+                     "matched_pct": 100.0 * matched / valid, "bad1_pct": 100.0 * bad1 / matched,
+                     "bad3_pct": 100.0 * bad3 / matched,
+                     "drivable_iou": 100.0 * conf.scores(1).iou,
+                     "anomaly_iou": 100.0 * conf.scores(2).iou})
+    return {"size": "320x480", "scenes": args.scenes, "repeats": args.repeats,
+            "cv_threads": cv_default, "rows": rows}
 
 
 def soak(args: argparse.Namespace) -> dict[str, Any]:
@@ -161,6 +311,52 @@ def soak(args: argparse.Namespace) -> dict[str, Any]:
             "samples": samples[:: max(1, len(samples) // 10)]}
 
 
+def _machine() -> str:
+    from calibration.int8.report import _cpu_flags
+    from edge.profile.environment import cpu_model, usable_cores
+
+    return (f"CPU: {cpu_model()} ({', '.join(_cpu_flags()) or 'no AVX2'}), "
+            f"{usable_cores()} usable cores")
+
+
+def _print_throughput(result: dict[str, Any]) -> None:
+    print(f"model {result['model']} at {result['size']}, {result['frames']} frames per "
+          f"setting in {result['rounds']} alternating rounds, ORT threads "
+          f"{result['threads'] or 'default'}, OpenCV threads {result['cv_threads']}")
+    print(f"model only: {result['model_fps']:.2f} FPS, {result['model_ms']:.1f} ms median "
+          f"({result['model_ms_min']:.1f} min); CPU per frame: model "
+          f"{result['model_cpu_ms']:.1f} ms (in the rounds {result['model_run_cpu_ms']:.1f}), "
+          f"post {result['post_cpu_ms']:.1f} ms")
+    print(f"  {'setting':28s} {'FPS':>6s} {'ratio':>6s} {'min':>6s} {'median':>6s} "
+          f"{'geo CPU ms':>10s} {'CPU-bound':>9s} {'run CPU ms':>10s}   "
+          f"stage p50 ms (disp + geo + inf + post)")
+    for r in result["rows"]:
+        s = r["stage_p50_ms"]
+        print(f"  {r['setting']:28s} {r['pipeline_fps']:6.2f} {r['ratio']:6.3f} "
+              f"{r['ratio_min']:6.3f} {r['ratio_median']:6.3f} {r['geometry_cpu_ms']:10.1f} "
+              f"{r['cpu_bound_ratio']:9.3f} {r['pipeline_cpu_ms']:10.1f}   "
+              f"{s['disparity']:.1f} + {s['geometry']:.1f} + "
+              f"{s['inference']:.1f} + {s['post']:.1f}")
+    print("ratio = pipeline / model-only FPS over all rounds (min, median: per round); "
+          "target >= 0.9\nCPU-bound = model CPU / (model + geometry + post CPU), serial; "
+          "run CPU = process CPU ms per frame in the pipeline rounds")
+
+
+def _print_accuracy(result: dict[str, Any]) -> None:
+    print(f"stereo matching on {result['scenes']} rendered {result['size']} pairs (exact "
+          f"disparity), {result['repeats']} timed passes, OpenCV threads "
+          f"{result['cv_threads']} unless the setting says")
+    print(f"  {'setting':28s} {'CPU ms min/med':>15s} {'wall ms min/med':>16s} {'matched':>8s} "
+          f"{'>1px':>6s} {'>3px':>6s} {'drv IoU':>8s} {'anom IoU':>8s}")
+    for r in result["rows"]:
+        print(f"  {r['setting']:28s} {r['cpu_ms_min']:7.1f}/{r['cpu_ms_median']:<7.1f} "
+              f"{r['wall_ms_min']:7.1f}/{r['wall_ms_median']:<8.1f} {r['matched_pct']:7.1f}% "
+              f"{r['bad1_pct']:5.2f}% {r['bad3_pct']:5.2f}% {r['drivable_iou']:7.1f}% "
+              f"{r['anomaly_iou']:7.1f}%")
+    print("bad-pixel rates over the matched pixels, input-resolution pixels; IoU of the "
+          "geometry-only mode on those disparities")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -171,6 +367,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--setup", default="E", help="setup to export (default E)")
     p.add_argument("--depth", type=int, default=18, help="encoder depth (default 18)")
     p.add_argument("--threads", type=int, help="ONNX Runtime intra-op threads")
+    p.add_argument("--compare", metavar="SETTINGS",
+                   help="matching settings side by side, e.g. 'default;downscale=2'")
+    p.add_argument("--matching-accuracy", action="store_true",
+                   help="speed and accuracy of the matching settings on rendered pairs")
+    p.add_argument("--scenes", type=int, default=8, help="rendered pairs (matching accuracy)")
+    p.add_argument("--repeats", type=int, default=3, help="timed passes (matching accuracy)")
     p.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "dfm-bench"),
                    help="folder for the exported model")
     p.add_argument("--soak", type=int, metavar="N", help="soak test over N demo frames")
@@ -179,11 +381,18 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     Path(args.cache).mkdir(parents=True, exist_ok=True)
     load0 = _load()
-    result = soak(args) if args.soak else throughput(args)
+    if args.soak:
+        result = soak(args)
+    elif args.matching_accuracy:
+        result = matching_accuracy(args)
+    else:
+        result = throughput(args)
     result["load_average"] = {"start": load0, "end": _load()}
+    result["machine"] = _machine()
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(json.dumps(result, indent=2, default=str))
         return 0
+    print(result["machine"])
     if args.soak:
         print(f"soak: {result['frames']} frames at {result['size']}, {result['mode']} mode, "
               f"{result['fps']:.1f} fps")
@@ -194,19 +403,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{result['rss_after_warmup_mb']:.1f} MB, final {result['rss_final_mb']:.1f} MB, "
               f"peak {result['rss_peak_mb']:.1f} MB: growth {result['growth_pct']:+.2f} % "
               f"(target <= 5 %)")
+    elif args.matching_accuracy:
+        _print_accuracy(result)
     else:
-        s = result["stage_p50_ms"]
-        print(f"model {result['model']} at {result['size']}, {result['frames']} frames in "
-              f"{result['rounds']} alternating rounds, "
-              f"ORT threads {result['threads'] or 'default'}")
-        print("                      FPS     ms/frame")
-        print(f"  model only      {result['model_fps']:8.2f}  {1e3 / result['model_fps']:9.1f}")
-        print(f"  pipeline        {result['pipeline_fps']:8.2f}  "
-              f"{1e3 / result['pipeline_fps']:9.1f}")
-        print(f"  stages in series{result['serial_fps']:8.2f}  {1e3 / result['serial_fps']:9.1f}"
-              f"   (disparity {s['disparity']:.1f} + geometry {s['geometry']:.1f} + inference "
-              f"{s['inference']:.1f} + post {s['post']:.1f})")
-        print(f"pipeline / model-only = {result['ratio']:.3f} (target >= 0.9)")
+        _print_throughput(result)
     print(f"load average at start {load0}, at end {result['load_average']['end']}")
     return 0
 

@@ -21,8 +21,26 @@ image cannot be matched correctly; on the synthetic scenes (320x240) about
 90-96 % of the band gets a disparity, of which about 3 % are more than 2 px
 off (against 0.1-0.3 % elsewhere).
 
-Output: (H, W) float32 pixels (OpenCV's 1/16 px fixed point divided out);
-0 where the matcher found no unique, left-right consistent match.
+``downscale`` (default 1) matches at 1/downscale of the resolution: both
+grey images are shrunk with area averaging, matched, and the disparity is
+multiplied by the horizontal size ratio and brought back to the input size
+(bilinear between matches, nearest next to a no-match, which stays 0; see
+``_upsample``), so it is in pixels *of the input resolution*, like a
+full-resolution match (its quantum becomes downscale / 16 px). The
+resolution-scaled defaults above are taken at the matched width, so the
+default search range covers the same input-resolution disparities. Measured
+on the rendered 320x480 pairs (``python tools/bench_pipeline.py
+--matching-accuracy``): half resolution costs about a quarter of the CPU
+time; the > 3 px bad-pixel rate rises from 0.1 to 0.3 % and the geometry-only
+mode's anomaly IoU drops (52 -> 43 %), so the default stays 1.
+
+``sgbm_mode`` picks OpenCV's SGBM variant: ``3way`` (default; 3 directions,
+parallel), ``sgbm`` (5 directions in one pass, single-threaded), ``hh4``
+(4 directions, parallel), ``hh`` (full 8-direction, memory-heavy).
+
+Output: (H, W) float32 pixels of the input resolution (OpenCV's 1/16 px
+fixed point divided out); 0 where the matcher found no unique, left-right
+consistent match.
 """
 
 from __future__ import annotations
@@ -36,9 +54,14 @@ import numpy as np
 
 from edge.errors import ConfigError, InputError
 
-__all__ = ["STEREO_METHODS", "StereoConfig", "StereoMatcher", "match_stereo"]
+__all__ = ["SGBM_MODES", "STEREO_METHODS", "StereoConfig", "StereoMatcher", "match_stereo"]
 
 STEREO_METHODS = ("sgbm", "bm")
+#: ``StereoConfig.sgbm_mode`` -> OpenCV's ``StereoSGBM`` mode constant name.
+SGBM_MODES = {"3way": "STEREO_SGBM_MODE_SGBM_3WAY", "sgbm": "STEREO_SGBM_MODE_SGBM",
+              "hh4": "STEREO_SGBM_MODE_HH4", "hh": "STEREO_SGBM_MODE_HH"}
+#: Largest ``StereoConfig.downscale``.
+MAX_DOWNSCALE = 4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,6 +80,11 @@ class StereoConfig:
         disp12_max_diff: left-right consistency tolerance, pixels (-1 disables).
         pad_left: pad the images on the left by the search range so the left
             band gets disparities (see the module docstring).
+        sgbm_mode: OpenCV's SGBM variant, one of :data:`SGBM_MODES` (SGBM only).
+        downscale: match at 1 / downscale of the input resolution (1 to
+            :data:`MAX_DOWNSCALE`); the disparity is returned at the input
+            resolution in its pixels. ``num_disparities`` and ``block_size``
+            are then in pixels of the matched (smaller) images.
     """
 
     method: str = "sgbm"
@@ -69,11 +97,19 @@ class StereoConfig:
     speckle_range: int = 2
     disp12_max_diff: int = 1
     pad_left: bool = True
+    sgbm_mode: str = "3way"
+    downscale: int = 1
 
     def __post_init__(self) -> None:
         if self.method not in STEREO_METHODS:
             raise ConfigError(f"stereo.method={self.method!r} is not one of "
                               f"{', '.join(STEREO_METHODS)}")
+        if self.sgbm_mode not in SGBM_MODES:
+            raise ConfigError(f"stereo.sgbm_mode={self.sgbm_mode!r} is not one of "
+                              f"{', '.join(SGBM_MODES)}")
+        if not 1 <= self.downscale <= MAX_DOWNSCALE:
+            raise ConfigError(f"stereo.downscale={self.downscale} must be 1 (full resolution) "
+                              f"to {MAX_DOWNSCALE}, e.g. 2 for half resolution")
         if self.num_disparities is not None and (
                 self.num_disparities < 16 or self.num_disparities % 16):
             good = max(16, int(math.ceil(self.num_disparities / 16)) * 16)
@@ -88,7 +124,11 @@ class StereoConfig:
             raise ConfigError(f"stereo.p2={self.p2} must exceed stereo.p1={self.p1}")
 
     def resolved(self, width: int) -> dict[str, Any]:
-        """The parameters used for images ``width`` pixels wide (Nones filled in)."""
+        """The parameters used for input images ``width`` pixels wide (Nones filled in).
+
+        The scaled defaults are taken at the matched width, ``width / downscale``.
+        """
+        width = max(1, width // self.downscale)
         num = self.num_disparities or max(16, int(math.ceil(width / 8 / 16)) * 16)
         if self.block_size is not None:
             bs = self.block_size
@@ -124,7 +164,7 @@ class StereoMatcher:
                 blockSize=p["block_size"], P1=p["p1"], P2=p["p2"],
                 disp12MaxDiff=p["disp12_max_diff"], uniquenessRatio=p["uniqueness_ratio"],
                 speckleWindowSize=p["speckle_window"], speckleRange=p["speckle_range"],
-                mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+                mode=getattr(cv2, SGBM_MODES[p["sgbm_mode"]]))
         else:
             m = cv2.StereoBM_create(numDisparities=p["num_disparities"],
                                     blockSize=p["block_size"])
@@ -159,8 +199,7 @@ class StereoMatcher:
         h, w = left.shape[:2]
         if self._size != (w, h):
             self._build(w, h)
-        gl = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY) if left.ndim == 3 else left
-        gr = cv2.cvtColor(right, cv2.COLOR_RGB2GRAY) if right.ndim == 3 else right
+        gl, gr = (self._grey(img) for img in (left, right))
         pad = self.params["num_disparities"] if self.config.pad_left else 0
         if pad:
             gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
@@ -168,9 +207,38 @@ class StereoMatcher:
         raw = self._matcher.compute(gl, gr)
         if pad:
             raw = raw[:, pad:]
-        disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
-        disp[disp <= 0] = 0.0
+        # OpenCV's 1/16 px fixed point, times the horizontal size ratio when matched smaller
+        scale = np.float32(w / raw.shape[1] / 16.0)
+        disp = raw.astype(np.float32) * scale
+        np.maximum(disp, 0.0, out=disp)            # no match (-1 or below) -> 0
+        if raw.shape != (h, w):
+            disp = _upsample(disp, w, h)
         return disp
+
+    def _grey(self, img: np.ndarray) -> np.ndarray:
+        """(H, W) uint8 grey image at the matched resolution (area-averaged when smaller)."""
+        grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+        f = self.config.downscale
+        if f == 1:
+            return grey
+        h, w = grey.shape
+        return cv2.resize(grey, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
+
+
+def _upsample(disp: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(h, w) float32 disparity -> (height, width) float32, the same units.
+
+    Bilinear where every low-resolution sample it blends is a match, nearest
+    neighbour elsewhere, so a no-match (0) is never blended into a valid
+    neighbour (which would fabricate small disparities) and stays 0. Measured
+    against nearest neighbour everywhere on the rendered pairs: the same
+    bad-pixel rates, geometry-mode anomaly IoU 43 % against 37 %.
+    """
+    size = (width, height)
+    near = cv2.resize(disp, size, interpolation=cv2.INTER_NEAREST)
+    smooth = cv2.resize(disp, size, interpolation=cv2.INTER_LINEAR)
+    cover = cv2.resize((disp > 0).astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
+    return np.where(cover > 0.999, smooth, near)
 
 
 def match_stereo(left: np.ndarray, right: np.ndarray, *, max_disparity: int | None = None,

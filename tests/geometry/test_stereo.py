@@ -91,3 +91,61 @@ def test_bad_settings_and_inputs():
         m.compute(a, np.zeros((20, 32, 3), np.uint8))
     with pytest.raises(InputError, match="uint8"):
         m.compute(a.astype(np.float32), a)
+
+
+@pytest.fixture(scope="module")
+def wide_scene():
+    return render_scene(SceneConfig(height=240, width=320, disparity_noise=0.0,
+                                    invalid_fraction=0.0), seed=3)
+
+
+def test_half_resolution_matching_is_in_input_pixels_within_bounds(wide_scene):
+    # measured at seed 3: full / half coverage 0.988 / 0.984, median |error| 0.11 / 0.35 px,
+    # > 1 px 1.0 / 2.0 %, > 3 px 0.17 / 0.22 %, median d / truth 0.987 / 1.002
+    truth = wide_scene.disparity
+    full = StereoMatcher().compute(wide_scene.rgb, wide_scene.right)
+    m = StereoMatcher(StereoConfig(downscale=2))
+    half = m.compute(wide_scene.rgb, wide_scene.right)
+    assert half.shape == truth.shape and half.dtype == np.float32
+    assert m.params["num_disparities"] == 32          # at the matched 160 px: 20 -> 32
+    for disp, bad1 in ((full, 0.02), (half, 0.05)):
+        err, both = _errors(disp, truth)
+        assert both.mean() > 0.95
+        assert np.median(err) < 0.5 and (err > 1).mean() < bad1 and (err > 3).mean() < 0.01
+        # the same units as the truth and as full resolution: pixels of the input image
+        assert np.median(disp[both] / truth[both]) == pytest.approx(1.0, abs=0.03)
+    assert (half > 0).sum() > 0.95 * (full > 0).sum()
+    assert half.min() == 0.0 and half.max() <= full.max() + 2.0
+
+
+def test_upsampling_never_blends_a_no_match_into_a_match():
+    from edge.geometry.stereo import _upsample
+
+    low = np.array([[10.0, 10.0, 0.0, 20.0], [10.0, 10.0, 20.0, 20.0]], np.float32)
+    up = _upsample(low, 8, 4)
+    assert up.shape == (4, 8)
+    # every output is a low-res value or a blend of matches only: none in (0, 10)
+    assert not ((up > 0) & (up < 10.0)).any()
+    assert (up == 0).any() and np.allclose(up[:, :2], 10.0)
+    np.testing.assert_allclose(_upsample(np.full((3, 5), 7.5, np.float32), 10, 6), 7.5)
+
+
+def test_each_sgbm_mode_reaches_opencv_and_matches(scene):
+    from edge.geometry.stereo import SGBM_MODES
+
+    out = {}
+    for mode in SGBM_MODES:
+        disp = StereoMatcher(StereoConfig(sgbm_mode=mode)).compute(scene.rgb, scene.right)
+        err, both = _errors(disp, scene.disparity)
+        assert both.mean() > 0.85 and np.median(err) < 0.5 and (err > 2).mean() < 0.02, mode
+        out[mode] = disp
+    assert not np.array_equal(out["3way"], out["sgbm"])     # the mode is really passed on
+    assert not np.array_equal(out["3way"], out["hh4"])
+
+
+def test_bad_mode_and_downscale():
+    with pytest.raises(ConfigError, match="sgbm_mode='fast' is not one of 3way"):
+        StereoConfig(sgbm_mode="fast")
+    for bad in (0, 5):
+        with pytest.raises(ConfigError, match=f"downscale={bad} must be 1"):
+            StereoConfig(downscale=bad)

@@ -35,6 +35,25 @@ def test_absent_flags_leave_the_overrides_and_defaults():
         pipeline_config({"geometry.weak_threshold": 2.0}, anomaly_threshold=1.0)
 
 
+def test_matching_settings_round_trip_through_set_and_run_yaml():
+    import dataclasses
+
+    import yaml
+
+    from edge.geometry.stereo import StereoConfig
+    from edge.pipeline import Pipeline, PipelineConfig
+
+    cfg = pipeline_config({"stereo.downscale": 2, "stereo.sgbm_mode": "hh4"})
+    assert cfg.stereo.downscale == 2 and cfg.stereo.sgbm_mode == "hh4"
+    default = PipelineConfig().stereo
+    assert (default.downscale, default.sgbm_mode) == (1, "3way")
+    described = Pipeline(config=cfg, precompile=False).describe()
+    back = StereoConfig(**yaml.safe_load(yaml.safe_dump(described["stereo"])))
+    assert back == cfg.stereo and dataclasses.asdict(back)["downscale"] == 2
+    with pytest.raises(ConfigError, match="stereo.downscale=5"):
+        pipeline_config({"stereo.downscale": 5})
+
+
 def test_execute_without_outputs_warns_and_summarises(caplog):
     with caplog.at_level("WARNING", logger="edge.pipeline"):
         summary = execute(SourceSpec("demo", size=(64, 48)),
