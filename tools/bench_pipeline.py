@@ -39,7 +39,9 @@ exact disparity (no noise, no holes) are matched with each setting
 (``--compare``, or a default list): CPU and wall ms per pair (min and
 median), the fraction of truth pixels matched, the bad-pixel rates (> 1 px
 and > 3 px, over the matched pixels, in input-resolution pixels) and the
-geometry-only mode's drivable and anomaly IoU on those disparities.
+geometry-only mode's drivable and anomaly IoU on those disparities; with
+``--accuracy-model m.onnx`` the pairs are rendered at the model's input size
+and that model's IoU is added.
 
     python tools/bench_pipeline.py --matching-accuracy --scenes 8
     python tools/bench_pipeline.py --model e18.onnx --compare "default;downscale=2"
@@ -123,7 +125,9 @@ DEFAULT_VARIANTS = ("default", "sgbm_mode=sgbm", "sgbm_mode=hh4", "block_size=3"
 
 
 def _variants(text: str | None, default: tuple[str, ...]) -> list[str]:
-    return [v.strip() for v in text.split(";") if v.strip()] if text else list(default)
+    """The ``--compare`` settings (or ``default``), each once, in order."""
+    given = [v.strip() for v in text.split(";") if v.strip()] if text else list(default)
+    return list(dict.fromkeys(given))
 
 
 def _variant(spec: str) -> tuple[Any, int | None]:
@@ -158,6 +162,8 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
 
     from edge.data.synthetic import SceneConfig, render_sequence
     from edge.geometry.stereo import StereoMatcher
+    from edge.metadata import logits_of
+    from edge.postprocess import class_map, softmax, to_source_resolution
 
     model = Path(args.model) if args.model else _export(
         320, 480, args.setup, args.depth, Path(args.cache))
@@ -171,15 +177,18 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
 
     # serial CPU cost per frame of each part (load-robust): model, post, geometry per setting
     feed = pipe.geometry_stage(frames[0]).feed
-    prepared = [pipe.geometry_stage(f) for f in frames[:4]]
     model_cpu = _cpu_ms(lambda _: pipe.runner.infer(feed), [0], repeats=4)
-    post_cpu = _cpu_ms(pipe.inference_stage, prepared, repeats=1) - model_cpu
-    geometry_cpu = {}
-    for spec, stereo, cv_threads in variants:
-        _set_cv_threads(cv_threads, cv_default)
-        pipe.matcher = StereoMatcher(stereo)
-        pipe.configure_geometry_thread()
-        geometry_cpu[spec] = _cpu_ms(pipe.geometry_stage, frames[:4])
+    logits = logits_of(pipe.runner.infer(feed), "model")[0]
+    post_cpu = _cpu_ms(lambda _: class_map(to_source_resolution(softmax(logits), h, w)), [0],
+                       repeats=20)                   # inference_stage's post-processing
+    geometry_cpu: dict[str, float] = {}
+    pipe.configure_geometry_thread()
+    for _ in range(3):                               # round-robin, min: no order effect
+        for spec, stereo, cv_threads in variants:
+            _set_cv_threads(cv_threads, cv_default)
+            pipe.matcher = StereoMatcher(stereo)
+            cpu = _cpu_ms(pipe.geometry_stage, frames[:4], repeats=1)
+            geometry_cpu[spec] = min(cpu, geometry_cpu.get(spec, cpu))
     _set_cv_threads(None, cv_default)
 
     # (a) model only, the same feed back to back, and (b) the pipeline (stereo matching, DT,
@@ -234,6 +243,16 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
             "rows": out_rows}
 
 
+def _score_matching(disp: Any, frame: Any, counts: dict[str, int]) -> None:
+    """Add one pair's matched / bad-pixel counts (against its exact disparity) to ``counts``."""
+    truth = frame.disparity > 0
+    both = truth & (disp > 0)
+    err = np.abs(disp[both] - frame.disparity[both])
+    for key, value in (("valid", truth.sum()), ("matched", both.sum()),
+                       ("bad1", (err > 1).sum()), ("bad3", (err > 3).sum())):
+        counts[key] = counts.get(key, 0) + int(value)
+
+
 def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
     import dataclasses
 
@@ -243,9 +262,14 @@ def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
     from edge.geometry.stereo import StereoMatcher
     from edge.metrics.confusion import ConfusionMatrix
 
-    cfg = SceneConfig(height=320, width=480, disparity_noise=0.0, invalid_fraction=0.0)
+    # the geometry-only mode, and with --accuracy-model that model, on single frames
+    pipes = {"geometry": Pipeline()}
+    h, w = 320, 480
+    if args.accuracy_model:
+        pipes["model"] = Pipeline(args.accuracy_model, config=PipelineConfig(threads=args.threads))
+        h, w = pipes["model"].metadata.input_height, pipes["model"].metadata.input_width
+    cfg = SceneConfig(height=h, width=w, disparity_noise=0.0, invalid_fraction=0.0)
     scenes = [render_scene(cfg, seed=s) for s in range(args.scenes)]
-    geo = Pipeline()                                 # geometry-only mode, single frames
     cv_default = cv2.getNumThreads()
     rows = []
     for spec in _variants(args.compare, DEFAULT_VARIANTS):
@@ -253,9 +277,8 @@ def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
         _set_cv_threads(cv_threads, cv_default)
         matcher = StereoMatcher(stereo)
         matcher.compute(scenes[0].rgb, scenes[0].right)               # build + warm
-        cpu, wall, matched, bad1, bad3 = [], [], 0, 0, 0
-        valid = 0
-        conf = ConfusionMatrix(3)
+        cpu, wall, counts = [], [], {}
+        conf = {mode: ConfusionMatrix(3) for mode in pipes}
         for rep in range(args.repeats):
             for f in scenes:
                 c0, t0 = time.process_time(), time.perf_counter()
@@ -264,25 +287,25 @@ def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
                 cpu.append(time.process_time() - c0)
                 if rep:
                     continue
-                truth = f.disparity > 0
-                both = truth & (d > 0)
-                err = np.abs(d[both] - f.disparity[both])
-                valid, matched = valid + int(truth.sum()), matched + int(both.sum())
-                bad1, bad3 = bad1 + int((err > 1).sum()), bad3 + int((err > 3).sum())
-                geo.matcher = matcher
-                result = geo.process_frame(dataclasses.replace(f, disparity=None, depth=None))
-                conf.update(f.label, result.classes)
+                _score_matching(d, f, counts)
+                for mode, pipe in pipes.items():
+                    pipe.matcher = matcher
+                    result = pipe.process_frame(dataclasses.replace(f, disparity=None,
+                                                                    depth=None))
+                    conf[mode].update(f.label, result.classes)
         _set_cv_threads(None, cv_default)
-        rows.append({"setting": spec, "params": matcher.params,
-                     "cpu_ms_min": 1e3 * min(cpu), "cpu_ms_median": 1e3 * statistics.median(cpu),
-                     "wall_ms_min": 1e3 * min(wall),
-                     "wall_ms_median": 1e3 * statistics.median(wall),
-                     "matched_pct": 100.0 * matched / valid, "bad1_pct": 100.0 * bad1 / matched,
-                     "bad3_pct": 100.0 * bad3 / matched,
-                     "drivable_iou": 100.0 * conf.scores(1).iou,
-                     "anomaly_iou": 100.0 * conf.scores(2).iou})
-    return {"size": "320x480", "scenes": args.scenes, "repeats": args.repeats,
-            "cv_threads": cv_default, "rows": rows}
+        row = {"setting": spec, "params": matcher.params,
+               "cpu_ms_min": 1e3 * min(cpu), "cpu_ms_median": 1e3 * statistics.median(cpu),
+               "wall_ms_min": 1e3 * min(wall), "wall_ms_median": 1e3 * statistics.median(wall),
+               "matched_pct": 100.0 * counts["matched"] / counts["valid"],
+               "bad1_pct": 100.0 * counts["bad1"] / counts["matched"],
+               "bad3_pct": 100.0 * counts["bad3"] / counts["matched"]}
+        for mode, c in conf.items():
+            row[f"{mode}_iou"] = {"drivable": 100.0 * c.scores(1).iou,
+                                  "anomaly": 100.0 * c.scores(2).iou}
+        rows.append(row)
+    return {"size": f"{h}x{w}", "scenes": args.scenes, "repeats": args.repeats,
+            "cv_threads": cv_default, "model": args.accuracy_model, "rows": rows}
 
 
 def soak(args: argparse.Namespace) -> dict[str, Any]:
@@ -346,15 +369,18 @@ def _print_accuracy(result: dict[str, Any]) -> None:
     print(f"stereo matching on {result['scenes']} rendered {result['size']} pairs (exact "
           f"disparity), {result['repeats']} timed passes, OpenCV threads "
           f"{result['cv_threads']} unless the setting says")
+    modes = [m for m in ("geometry", "model") if f"{m}_iou" in result["rows"][0]]
+    head = "".join(f" {m + ' drv/anom IoU':>20s}" for m in modes)
     print(f"  {'setting':28s} {'CPU ms min/med':>15s} {'wall ms min/med':>16s} {'matched':>8s} "
-          f"{'>1px':>6s} {'>3px':>6s} {'drv IoU':>8s} {'anom IoU':>8s}")
+          f"{'>1px':>6s} {'>3px':>6s}{head}")
     for r in result["rows"]:
+        ious = "".join(f"      {r[f'{m}_iou']['drivable']:5.1f} / {r[f'{m}_iou']['anomaly']:5.1f}%"
+                       for m in modes)
         print(f"  {r['setting']:28s} {r['cpu_ms_min']:7.1f}/{r['cpu_ms_median']:<7.1f} "
               f"{r['wall_ms_min']:7.1f}/{r['wall_ms_median']:<8.1f} {r['matched_pct']:7.1f}% "
-              f"{r['bad1_pct']:5.2f}% {r['bad3_pct']:5.2f}% {r['drivable_iou']:7.1f}% "
-              f"{r['anomaly_iou']:7.1f}%")
+              f"{r['bad1_pct']:5.2f}% {r['bad3_pct']:5.2f}%{ious}")
     print("bad-pixel rates over the matched pixels, input-resolution pixels; IoU of the "
-          "geometry-only mode on those disparities")
+          "geometry-only mode (and --accuracy-model) on those disparities")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -371,6 +397,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="matching settings side by side, e.g. 'default;downscale=2'")
     p.add_argument("--matching-accuracy", action="store_true",
                    help="speed and accuracy of the matching settings on rendered pairs")
+    p.add_argument("--accuracy-model", metavar="ONNX",
+                   help="also score this model on the matched pairs (rendered at its size)")
     p.add_argument("--scenes", type=int, default=8, help="rendered pairs (matching accuracy)")
     p.add_argument("--repeats", type=int, default=3, help="timed passes (matching accuracy)")
     p.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "dfm-bench"),

@@ -52,6 +52,8 @@ examples:
   edge-run --images /data/gmrp --model e.onnx --out runs/gmrp --save-masks
   edge-run --images kitti_road --set stereo.num_disparities=128 --out runs/kitti
   edge-run --demo --set geometry.anomaly_threshold=1.5 --set dt.delta=30 --out runs/t
+  edge-run --camera 0 --rig rig.yaml --model e.onnx --set stereo.downscale=2 --out runs/c
+                     # half-resolution stereo matching: 1/4 of SGBM's CPU beside the model
   edge-run --camera 0 --rig rig.yaml --out runs/drive --record data/drive --record-every 5
 
 on a Jetson (TensorRT builds its engine once, minutes; later starts load it from the cache):
