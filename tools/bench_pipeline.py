@@ -157,13 +157,35 @@ def _cpu_ms(fn: Any, items: list[Any], repeats: int = 2) -> float:
     return 1e3 * (time.process_time() - c0) / (repeats * len(items))
 
 
+def _serial_cpu(pipe: Any, feed: Any, frames: list[Any], variants: list[Any],
+                cv_default: int) -> tuple[float, float, dict[str, float]]:
+    """Serial CPU ms per frame (load-robust): model, post-processing, geometry per setting."""
+    from edge.geometry.stereo import StereoMatcher
+    from edge.metadata import logits_of
+    from edge.postprocess import class_map, softmax, to_source_resolution
+
+    h, w = frames[0].shape
+    model_cpu = _cpu_ms(lambda _: pipe.runner.infer(feed), [0], repeats=4)
+    logits = logits_of(pipe.runner.infer(feed), "model")[0]
+    post_cpu = _cpu_ms(lambda _: class_map(to_source_resolution(softmax(logits), h, w)), [0],
+                       repeats=20)                   # inference_stage's post-processing
+    geometry_cpu: dict[str, float] = {}
+    pipe.configure_geometry_thread()
+    for _ in range(3):                               # round-robin, min: no order effect
+        for spec, stereo, cv_threads in variants:
+            _set_cv_threads(cv_threads, cv_default)
+            pipe.matcher = StereoMatcher(stereo)
+            cpu = _cpu_ms(pipe.geometry_stage, frames, repeats=1)
+            geometry_cpu[spec] = min(cpu, geometry_cpu.get(spec, cpu))
+    _set_cv_threads(None, cv_default)
+    return model_cpu, post_cpu, geometry_cpu
+
+
 def throughput(args: argparse.Namespace) -> dict[str, Any]:
     import cv2
 
     from edge.data.synthetic import SceneConfig, render_sequence
     from edge.geometry.stereo import StereoMatcher
-    from edge.metadata import logits_of
-    from edge.postprocess import class_map, softmax, to_source_resolution
 
     model = Path(args.model) if args.model else _export(
         320, 480, args.setup, args.depth, Path(args.cache))
@@ -175,21 +197,8 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     cv_default = cv2.getNumThreads()
     variants = [(spec, *_variant(spec)) for spec in _variants(args.compare, ("default",))]
 
-    # serial CPU cost per frame of each part (load-robust): model, post, geometry per setting
     feed = pipe.geometry_stage(frames[0]).feed
-    model_cpu = _cpu_ms(lambda _: pipe.runner.infer(feed), [0], repeats=4)
-    logits = logits_of(pipe.runner.infer(feed), "model")[0]
-    post_cpu = _cpu_ms(lambda _: class_map(to_source_resolution(softmax(logits), h, w)), [0],
-                       repeats=20)                   # inference_stage's post-processing
-    geometry_cpu: dict[str, float] = {}
-    pipe.configure_geometry_thread()
-    for _ in range(3):                               # round-robin, min: no order effect
-        for spec, stereo, cv_threads in variants:
-            _set_cv_threads(cv_threads, cv_default)
-            pipe.matcher = StereoMatcher(stereo)
-            cpu = _cpu_ms(pipe.geometry_stage, frames[:4], repeats=1)
-            geometry_cpu[spec] = min(cpu, geometry_cpu.get(spec, cpu))
-    _set_cv_threads(None, cv_default)
+    model_cpu, post_cpu, geometry_cpu = _serial_cpu(pipe, feed, frames[:4], variants, cv_default)
 
     # (a) model only, the same feed back to back, and (b) the pipeline (stereo matching, DT,
     # modality, inference, post, overlapped) once per setting, in alternating rounds so that
