@@ -32,7 +32,10 @@ default search range covers the same input-resolution disparities. Measured
 on the rendered 320x480 pairs (``python tools/bench_pipeline.py
 --matching-accuracy``): half resolution costs about a quarter of the CPU
 time; the > 3 px bad-pixel rate rises from 0.1 to 0.3 % and the geometry-only
-mode's anomaly IoU drops (52 -> 43 %), so the default stays 1.
+mode's anomaly IoU drops (52 -> 43 %; a larger ``geometry.stereo_sigma`` does
+not win it back: the small anomalies are lost), so the default stays 1. At 4
+the anomalies are gone (anomaly IoU 1 %, > 1 px 8.5 %): for sources much larger
+than the model's input only.
 
 ``sgbm_mode`` picks OpenCV's SGBM variant: ``3way`` (default; 3 directions,
 parallel), ``sgbm`` (5 directions in one pass, single-threaded), ``hh4``
