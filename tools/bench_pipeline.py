@@ -344,10 +344,9 @@ def soak(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _machine() -> str:
-    from calibration.int8.report import _cpu_flags
-    from edge.profile.environment import cpu_model, usable_cores
+    from edge.profile.environment import cpu_isa, cpu_model, usable_cores
 
-    return (f"CPU: {cpu_model()} ({', '.join(_cpu_flags()) or 'no AVX2'}), "
+    return (f"CPU: {cpu_model()} ({', '.join(cpu_isa()) or 'no AVX2'}), "
             f"{usable_cores()} usable cores")
 
 
