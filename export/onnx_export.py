@@ -43,6 +43,7 @@ from edge.models import build_model, load_checkpoint, model_metadata
 from edge.overrides import apply_overrides, config_to_dict
 from edge.timing import median_ms
 from export.dynamic_channelwise import DOMAIN, register_schema, translation
+from export.external_data import save_model
 from export.forms import FormSpec, validate_options
 from export.tensorrt_check import TrtCheckReport, check_tensorrt
 from export.verify import (
@@ -59,10 +60,6 @@ from export.verify import (
 )
 
 __all__ = ["ExportResult", "export_onnx", "format_export_summary", "report_path_for"]
-
-#: Models above this size are saved with external data (protobuf's 2 GB limit).
-EXTERNAL_DATA_BYTES = 1_800_000_000
-
 
 @dataclasses.dataclass
 class ExportResult:
@@ -202,15 +199,6 @@ def _export_proto(model: nn.Module, cfg: ModelConfig, *, form: str, opset: int, 
     return proto, export_s
 
 
-def _save(proto: onnx.ModelProto, path: Path) -> None:
-    big = proto.ByteSize() > EXTERNAL_DATA_BYTES if proto.ByteSize() >= 0 else True
-    if big:
-        onnx.save_model(proto, str(path), save_as_external_data=True, all_tensors_to_one_file=True,
-                        location=path.name + ".data", size_threshold=1024)
-    else:
-        onnx.save_model(proto, str(path))
-
-
 def _check(proto: onnx.ModelProto, saved: Path, spec: FormSpec) -> TrtCheckReport | None:
     """``onnx.checker`` (full) and, for the tensorrt form, check-trt; its report or None."""
     try:
@@ -323,7 +311,7 @@ def export_onnx(model_or_setup: nn.Module | str | os.PathLike[str] | None,
     proto, export_s = _export_proto(model, cfg, form=form, opset=opset, dynamic=dynamic,
                                     batch=batch, fp16=fp16, seed=seed)
     with _staging(out_path) as tmp_model:
-        _save(proto, tmp_model)
+        save_model(proto, tmp_model)   # big weights: aligned external data (memory-mapped)
         trt = _check(proto, tmp_model, spec)
         session = create_session(tmp_model, providers=["CPUExecutionProvider"], threads=threads,
                                  build=True)    # a development machine: build on first use

@@ -81,15 +81,17 @@ def quantize_int8(model: str | os.PathLike[str], data: str | os.PathLike[str],
     try:
         q = quantize_on_twin(Path(model), graph, form, feeds, levels, opts, workdir, large)
         info = quantization_info(opts, len(feeds), q.exclusion, q.float_nodes, graph.speedups)
-        data_name = out_path.name + ".data" if large else None
+        (workdir / "out").mkdir()
+        staged = workdir / "out" / out_path.name
         trt = opts.target == "tensorrt"
-        recorded = set_metadata(q.path, props, form, info, data_name,
+        recorded = set_metadata(q.path, staged, props, form, info,
                                 plugins=trt and form == "custom")
-        trt_check = check_for_tensorrt(q.path, opts) if trt else None
+        trt_check = check_for_tensorrt(staged, opts) if trt else None
         table = write_table(q.ranges.data, tensor_names(proto), out_path, workdir)
-        if data_name is not None:
-            os.replace(workdir / data_name, out_path.with_name(data_name))
-        os.replace(q.path, out_path)
+        data = staged.with_name(staged.name + ".data")
+        if data.exists():
+            os.replace(data, out_path.with_name(data.name))
+        os.replace(staged, out_path)
         options_path = write_json_atomic(report_path(out_path, "options"), {
             "model": str(model), "data": str(data),
             "eval_data": str(eval_data) if eval_data is not None else None,

@@ -80,9 +80,10 @@ def quantization_info(opts: Int8Options, frames: int, exclusion: Sequence[str],
             "cpu_speedups": speedups or None, "calibrated_on": "standard-op twin"}
 
 
-def set_metadata(path: Path, props: dict[str, str], form: str, info: dict[str, Any],
-                 data_name: str | None, *, plugins: bool = False) -> str:
-    """Rewrite ``path`` with the metadata; ``data_name``: external-data file name (large).
+def set_metadata(path: Path, dest: Path, props: dict[str, str], form: str,
+                 info: dict[str, Any], *, plugins: bool = False) -> str:
+    """Write ``path`` with the metadata to ``dest`` (named as the final file: big weights
+    go to ``dest.name + '.data'`` beside it, page-aligned, see :mod:`export.external_data`).
 
     With ``plugins`` the dfm nodes get ``plugin_version`` / ``plugin_namespace`` (as
     the tensorrt-form export's: how TensorRT's parser finds a plugin; ONNX Runtime still
@@ -94,6 +95,7 @@ def set_metadata(path: Path, props: dict[str, str], form: str, info: dict[str, A
     import onnx
 
     from export.dynamic_channelwise import PLUGIN_NAMESPACE, PLUGIN_VERSION
+    from export.external_data import save_model
 
     model = onnx.load(str(path))
     if plugins:
@@ -109,8 +111,7 @@ def set_metadata(path: Path, props: dict[str, str], form: str, info: dict[str, A
     del model.metadata_props[:]
     onnx.helper.set_model_props(model, meta)
     model.producer_name = "dfm-edge"
-    onnx.save(model, str(path), save_as_external_data=data_name is not None,
-              location=data_name)
+    save_model(model, dest)
     return form
 
 

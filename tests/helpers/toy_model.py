@@ -56,3 +56,37 @@ def write_toy_model(path: str | Path, *, modality: str = "tdisp", channels: int 
     out = Path(path)
     onnx.save(model, str(out))
     return out
+
+
+def conv_chain_model(channels: int, layers: int, size: int = 8, seed: int = 0):
+    """A chain of ``layers`` 1x1 Conv (``channels`` -> ``channels``, bias) + Relu on input
+    ``x`` (1, channels, size, size) float32; the weights are the bulk of the bytes.
+
+    Returns:
+        (onnx.ModelProto, [(weight (C, C, 1, 1) float32, bias (C,) float32), ...]).
+    """
+    from onnx import TensorProto, helper, numpy_helper
+
+    rng = np.random.default_rng(seed)
+    params = [((rng.standard_normal((channels, channels, 1, 1)) / np.sqrt(channels))
+               .astype(np.float32), rng.standard_normal(channels).astype(np.float32) * 0.1)
+              for _ in range(layers)]
+    nodes, inits, x = [], [], "x"
+    for i, (w, b) in enumerate(params):
+        inits += [numpy_helper.from_array(w, f"w{i}"), numpy_helper.from_array(b, f"b{i}")]
+        nodes += [helper.make_node("Conv", [x, f"w{i}", f"b{i}"], [f"c{i}"]),
+                  helper.make_node("Relu", [f"c{i}"], [f"r{i}"])]
+        x = f"r{i}"
+    shape = [1, channels, size, size]
+    graph = helper.make_graph(nodes, "conv_chain",
+                              [helper.make_tensor_value_info("x", TensorProto.FLOAT, shape)],
+                              [helper.make_tensor_value_info(x, TensorProto.FLOAT, shape)], inits)
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), params
+
+
+def conv_chain_reference(x: np.ndarray, params) -> np.ndarray:
+    """numpy forward of :func:`conv_chain_model`: x (1, C, H, W) float32 -> same shape."""
+    y = x.astype(np.float64)
+    for w, b in params:
+        y = np.maximum(np.einsum("oc,nchw->nohw", w[:, :, 0, 0], y) + b[None, :, None, None], 0)
+    return y
