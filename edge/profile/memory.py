@@ -34,7 +34,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-__all__ = ["MemoryProbe", "MemoryReading", "current_rss_bytes"]
+__all__ = ["MemoryProbe", "MemoryReading", "current_rss_bytes", "peak_rss_bytes"]
 
 _STATUS = Path("/proc/self/status")
 _CLEAR_REFS = Path("/proc/self/clear_refs")
@@ -68,6 +68,12 @@ def current_rss_bytes() -> int | None:
     return None if kb is None else kb * 1024
 
 
+def peak_rss_bytes() -> int | None:
+    """The process's resident-set high-water mark (``VmHWM``) in bytes (Linux), or None."""
+    kb = _status_kb("VmHWM")
+    return None if kb is None else kb * 1024
+
+
 def _trim_heap() -> None:
     """Return freed heap pages to the OS (glibc ``malloc_trim``) so the baseline is honest."""
     gc.collect()
@@ -92,7 +98,8 @@ class MemoryProbe:
         device: ``cpu`` or ``cuda``.
         backend: ``torch`` or ``ort`` (selects the CUDA reading, see the module doc).
 
-    After the block, :attr:`reading` holds the :class:`MemoryReading`.
+    After the block, :attr:`reading` holds the :class:`MemoryReading`;
+    :attr:`baseline_bytes` is the resident set (CPU) the reading is taken above.
     """
 
     def __init__(self, device: str, backend: str) -> None:
@@ -100,6 +107,10 @@ class MemoryProbe:
         self.reading = MemoryReading("none", None, "not measured")
         self._start = 0
         self._ok = True
+
+    @property
+    def baseline_bytes(self) -> int:
+        return self._start
 
     def __enter__(self) -> MemoryProbe:
         if self.device == "cuda":

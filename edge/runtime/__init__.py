@@ -14,18 +14,22 @@ from edge.runtime.ort_runner import OrtRunner
 from edge.runtime.protocol import Runner, TensorSpec, check_feed
 from edge.runtime.providers import ResolvedProviders, build_engine, resolve_providers
 from edge.runtime.session import (
+    DEFAULT_MEMORY,
     PREFERRED_PROVIDERS,
+    SessionMemory,
     available_providers,
     create_session,
     select_providers,
 )
 
 __all__ = [
+    "DEFAULT_MEMORY",
     "PREFERRED_PROVIDERS",
     "ModelHeader",
     "OrtRunner",
     "ResolvedProviders",
     "Runner",
+    "SessionMemory",
     "TensorSpec",
     "available_providers",
     "build_engine",

@@ -16,9 +16,10 @@ that builds it); a library the session cannot run is a backend error (exit 1).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from edge.errors import BackendError, ConfigError, InputError
 from edge.runtime.model_file import read_model_header
@@ -27,7 +28,79 @@ from edge.runtime.providers import PREFERRED_PROVIDERS, ResolvedProviders, resol
 if TYPE_CHECKING:  # pragma: no cover
     import onnxruntime
 
-__all__ = ["PREFERRED_PROVIDERS", "available_providers", "create_session", "select_providers"]
+__all__ = ["DEFAULT_MEMORY", "PREFERRED_PROVIDERS", "SessionMemory", "available_providers",
+           "create_session", "select_providers"]
+
+_OPT_LEVELS = ("disable", "basic", "extended", "all")
+
+
+@dataclasses.dataclass(frozen=True)
+class SessionMemory:
+    """How an ONNX Runtime session holds its host memory (what ``create_session`` sets).
+
+    Attributes:
+        cpu_arena: ``enable_cpu_mem_arena``: the session's CPU allocator is a
+            caching arena (ORT's default, growing in power-of-two steps).
+        mem_pattern: ``enable_mem_pattern``: after the first run the session
+            plans all activations into one block per run.
+        prepacking: kernels keep pre-packed copies of their weights (MLAS
+            GEMM layouts); off = ``session.disable_prepacking``.
+        env_arena: use one process-wide CPU arena registered in the ORT
+            environment (``session.use_env_allocators``) that extends by
+            the requested size only (``kSameAsRequested``) instead of the
+            session's own; shared by every session of the process.
+        optimization: graph optimisation level: ``all`` (ORT_ENABLE_ALL,
+            with the NCHWc layout transformer), ``extended``, ``basic``, ``disable``.
+    """
+
+    cpu_arena: bool = True
+    mem_pattern: bool = True
+    prepacking: bool = True
+    env_arena: bool = False
+    optimization: str = "all"
+
+    def __post_init__(self) -> None:
+        if self.optimization not in _OPT_LEVELS:
+            raise ValueError(f"optimization {self.optimization!r} is not one of {_OPT_LEVELS}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+#: what every session gets unless the caller passes ``memory`` (measured:
+#: ``tools/bench_memory.py``, see ``create_session``)
+DEFAULT_MEMORY = SessionMemory()
+
+_ENV_ARENA_REGISTERED = False
+
+
+def _register_env_arena(ort: Any) -> None:
+    """Register the process-wide CPU arena (``kSameAsRequested``) once per process."""
+    global _ENV_ARENA_REGISTERED
+    if _ENV_ARENA_REGISTERED:
+        return
+    info = ort.OrtMemoryInfo("Cpu", ort.OrtAllocatorType.ORT_ARENA_ALLOCATOR, 0,
+                             ort.OrtMemType.DEFAULT)
+    # OrtArenaCfg(max_mem = 0: no limit, arena_extend_strategy = 1: kSameAsRequested,
+    # initial_chunk_size_bytes = -1, max_dead_bytes_per_chunk = -1: ORT's defaults)
+    ort.create_and_register_allocator(info, ort.OrtArenaCfg(0, 1, -1, -1))
+    _ENV_ARENA_REGISTERED = True
+
+
+def _memory_options(ort: Any, options: Any, memory: SessionMemory) -> None:
+    """Apply ``memory`` to an ``onnxruntime.SessionOptions``."""
+    levels = {"disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+              "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+              "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+              "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}
+    options.graph_optimization_level = levels[memory.optimization]
+    options.enable_cpu_mem_arena = memory.cpu_arena
+    options.enable_mem_pattern = memory.mem_pattern
+    if not memory.prepacking:
+        options.add_session_config_entry("session.disable_prepacking", "1")
+    if memory.env_arena:
+        _register_env_arena(ort)
+        options.add_session_config_entry("session.use_env_allocators", "1")
 
 def _ort():
     try:
@@ -62,7 +135,8 @@ def create_session(model_path: str | os.PathLike[str], *,
                    timing_cache: str | os.PathLike[str] | None = None,
                    device_id: int = 0,
                    resolved: ResolvedProviders | None = None,
-                   build: bool = False) -> onnxruntime.InferenceSession:
+                   build: bool = False,
+                   memory: SessionMemory | None = None) -> onnxruntime.InferenceSession:
     """An ONNX Runtime session for a model file.
 
     The providers and their options are resolved once
@@ -85,6 +159,7 @@ def create_session(model_path: str | os.PathLike[str], *,
             option arguments are ignored).
         build: build the CPU library when none is built (``edge-export``'s
             verification on a development machine); the run path never does.
+        memory: the session's memory settings (default :data:`DEFAULT_MEMORY`).
 
     Raises:
         InputError: missing/corrupt model, unavailable provider.
@@ -94,7 +169,8 @@ def create_session(model_path: str | os.PathLike[str], *,
     ort = _ort()
     header = read_model_header(model_path)
     options = ort.SessionOptions()
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    memory = DEFAULT_MEMORY if memory is None else memory
+    _memory_options(ort, options, memory)
     options.log_severity_level = 3
     if threads:
         if threads < 1:
@@ -113,6 +189,7 @@ def create_session(model_path: str | os.PathLike[str], *,
         session = ort.InferenceSession(str(header.path), options,
                                        **resolved.session_arguments())
         session.dfm_providers = resolved
+        session.dfm_memory = memory
         return session
     except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own exception types
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__

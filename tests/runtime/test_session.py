@@ -97,3 +97,41 @@ def test_export_verification_builds_the_missing_library_on_a_development_machine
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "CPUExecutionProvider"
     assert len(list(cache.rglob("dfm_ops-*.so"))) == 1
+
+
+def test_memory_settings_reach_the_session_options(tmp_path):
+    """create_session applies DEFAULT_MEMORY (or the caller's SessionMemory) to the
+    onnxruntime.SessionOptions it builds, and records it on the session."""
+    import dataclasses
+
+    import onnxruntime as ort
+
+    from edge.runtime import DEFAULT_MEMORY, SessionMemory
+    from export.external_data import save_model
+    from tests.helpers.toy_model import conv_chain_model, conv_chain_reference
+
+    proto, params = conv_chain_model(channels=16, layers=2)
+    save_model(proto, tmp_path / "c.onnx")
+    x = np.random.default_rng(2).standard_normal((1, 16, 8, 8)).astype(np.float32)
+    levels = {"all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+              "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC}
+    other = dataclasses.replace(DEFAULT_MEMORY, cpu_arena=not DEFAULT_MEMORY.cpu_arena,
+                                mem_pattern=not DEFAULT_MEMORY.mem_pattern,
+                                prepacking=not DEFAULT_MEMORY.prepacking, optimization="basic")
+    for memory in (None, other):
+        session = create_session(tmp_path / "c.onnx", threads=1, memory=memory)
+        want = DEFAULT_MEMORY if memory is None else memory
+        opts = session.get_session_options()
+        assert session.dfm_memory == want
+        assert opts.enable_cpu_mem_arena == want.cpu_arena
+        assert opts.enable_mem_pattern == want.mem_pattern
+        assert opts.graph_optimization_level == levels[want.optimization]
+        if want.prepacking:
+            with pytest.raises(RuntimeError, match="does not have configuration"):
+                opts.get_session_config_entry("session.disable_prepacking")
+        else:
+            assert opts.get_session_config_entry("session.disable_prepacking") == "1"
+        (y,) = session.run(None, {"x": x})
+        np.testing.assert_allclose(y, conv_chain_reference(x, params), rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="optimization"):
+        SessionMemory(optimization="max")
