@@ -42,11 +42,15 @@ from pathlib import Path
 # the tools folder is not a package: make the repository importable when run as a script
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-#: name -> SessionMemory fields (plus ``external``: run the aligned external-data copy)
+#: ONNX Runtime's own defaults (what create_session set before tools/bench_memory.py)
+ORT_DEFAULTS = {"cpu_arena": True, "mem_pattern": True, "prepacking": True,
+                "env_arena": False, "optimization": "all"}
+
+#: name -> SessionMemory fields over ORT_DEFAULTS (``external``: the model saved with its
+#: weights in the aligned external-data file; ``project``: edge.runtime.DEFAULT_MEMORY)
 SETTINGS: dict[str, dict] = {
-    "ort-defaults": {"cpu_arena": True, "mem_pattern": True, "prepacking": True,
-                     "env_arena": False, "optimization": "all"},
-    "default": {},                                   # edge.runtime.DEFAULT_MEMORY
+    "ort-defaults": {},
+    "default": {"project": True, "external": True},   # what edge-export + edge-run now do
     "no-arena": {"cpu_arena": False},
     "no-mem-pattern": {"mem_pattern": False},
     "no-arena-no-pattern": {"cpu_arena": False, "mem_pattern": False},
@@ -61,6 +65,16 @@ SETTINGS: dict[str, dict] = {
     "external-no-prepacking": {"external": True, "prepacking": False},
     "external-opt-basic": {"external": True, "optimization": "basic"},
 }
+
+
+def _memory(setting: dict):
+    """The SessionMemory of a SETTINGS entry."""
+    from edge.runtime import DEFAULT_MEMORY, SessionMemory
+
+    if setting.get("project"):
+        return DEFAULT_MEMORY
+    return SessionMemory(**{**ORT_DEFAULTS, **{k: v for k, v in setting.items()
+                                               if k != "external"}})
 
 
 def _feed(model: str | Path) -> dict:
@@ -79,16 +93,13 @@ def _feed(model: str | Path) -> dict:
 
 def _child(model: str, setting: dict, threads: int, warmup: int) -> dict:
     """Run in the fresh process: one session and ``warmup`` forwards under the probe."""
-    import dataclasses
-
     import onnxruntime  # noqa: F401 - imported before the baseline on purpose
 
     from edge.profile.memory import MemoryProbe, current_rss_bytes, peak_rss_bytes
-    from edge.runtime import DEFAULT_MEMORY, create_session
+    from edge.runtime import create_session
 
     feed = _feed(model)
-    fields = {k: v for k, v in setting.items() if k != "external"}
-    memory = dataclasses.replace(DEFAULT_MEMORY, **fields)
+    memory = _memory(setting)
     with MemoryProbe("cpu", "ort") as probe:
         t0 = time.perf_counter()
         session = create_session(model, threads=threads, memory=memory)
@@ -123,35 +134,35 @@ def external_copy(src: Path, out: Path) -> Path:
     return out
 
 
-def round_robin(sessions: dict[str, object], feed: dict, iters: int) -> dict[str, list[float]]:
-    """Wall ms of ``iters`` forwards per session, one of each in turn, start rotated."""
+def round_robin(sessions: dict[str, object], feed: dict, iters: int) -> dict[str, dict]:
+    """Per session ``{"wall": [...], "cpu": [...]}`` ms of ``iters`` forwards, one of each
+    in turn, start rotated (``cpu``: this process's CPU time, all threads)."""
     names = list(sessions)
-    out: dict[str, list[float]] = {n: [] for n in names}
+    out: dict[str, dict] = {n: {"wall": [], "cpu": []} for n in names}
     for i in range(iters):
         k = i % len(names)
         for n in names[k:] + names[:k]:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             sessions[n].run(None, feed)
-            out[n].append((time.perf_counter() - t0) * 1e3)
+            out[n]["wall"].append((time.perf_counter() - t0) * 1e3)
+            out[n]["cpu"].append((time.process_time() - c0) * 1e3)
     return out
 
 
 def _latency(args: argparse.Namespace, models: dict[str, dict[str, Path]]) -> dict:
-    """(setting, precision) -> wall ms samples: per precision, one session per setting in
-    this process, timed round-robin (``--iters`` rounds after one warm-up forward each)."""
-    import dataclasses
-
-    from edge.runtime import DEFAULT_MEMORY, create_session
+    """(setting, precision) -> ``{"wall", "cpu"}`` ms samples: per precision, one session
+    per setting in this process (no spinning, as edge-run's), timed round-robin
+    (``--iters`` rounds after one warm-up forward each)."""
+    from edge.runtime import create_session
 
     out = {}
     for prec, paths in models.items():
         sessions = {}
         for s, path in paths.items():
-            if SETTINGS[s].get("env_arena"):
+            if _memory(SETTINGS[s]).env_arena:
                 continue    # process-wide: it would change the other sessions too
-            fields = {k: v for k, v in SETTINGS[s].items() if k != "external"}
-            sessions[s] = create_session(path, threads=args.threads,
-                                         memory=dataclasses.replace(DEFAULT_MEMORY, **fields))
+            sessions[s] = create_session(path, threads=args.threads, spinning=False,
+                                         memory=_memory(SETTINGS[s]))
         feed = _feed(next(iter(paths.values())))
         for sess in sessions.values():
             sess.run(None, feed)
@@ -200,7 +211,9 @@ def bench(args: argparse.Namespace, work: Path) -> list[dict]:
     rows = []
     for (s, prec), results in runs.items():
         ok = [x for x in results if "error" not in x]
-        lat = latency.get((s, prec), [])
+        lat = latency.get((s, prec), {}).get("wall", [])
+        cpu = latency.get((s, prec), {}).get("cpu", [])
+        base = latency.get((args.settings[0], prec), {}).get("wall", [])
         rows.append({"setting": s, "precision": prec, "weights_bytes": weight_bytes(given[prec]),
                      "error": next((x["error"] for x in results if "error" in x), None),
                      "peak_bytes": max((x["peak_bytes"] for x in ok), default=None),
@@ -209,6 +222,9 @@ def bench(args: argparse.Namespace, work: Path) -> list[dict]:
                      "load_s": min((x["load_s"] for x in ok), default=None),
                      "median_ms": statistics.median(lat) if lat else None,
                      "min_ms": min(lat) if lat else None, "latency_ms": lat,
+                     "cpu_median_ms": statistics.median(cpu) if cpu else None,
+                     "ratio": statistics.median(a / b for a, b in zip(lat, base))
+                     if lat and base else None,
                      "memory": ok[0]["memory"] if ok else None})
     return rows
 
@@ -231,6 +247,23 @@ def edge_run_peak(model: Path, frames: int, threads: int, work: Path) -> dict:
             "error": err}
 
 
+def _print_table(args: argparse.Namespace, rows: list[dict]) -> None:
+    print(f"\nmemory: a fresh process per setting and precision ({args.rounds} pass(es), the "
+          f"largest reading), load + {args.warmup} forwards, above the process before the "
+          f"load; MB = MiB. latency: {args.iters} round-robin forwards per setting in one "
+          f"process per precision, no spinning; / first setting: median of per-round "
+          f"ratios\n")
+    print(f"| setting | precision | weights MB | peak MB | load peak MB | steady MB | "
+          f"median ms | min ms | CPU ms | / {args.settings[0]} | load s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['setting']} | {r['precision']} | {_mb(r['weights_bytes'])} | "
+              f"{_mb(r['peak_bytes'])} | {_mb(r['load_peak_bytes'])} | "
+              f"{_mb(r['steady_bytes'])} | {_fmt(r['median_ms'])} | {_fmt(r['min_ms'])} | "
+              f"{_fmt(r['cpu_median_ms'])} | {_fmt(r['ratio'], '.3f')} | "
+              f"{_fmt(r['load_s'], '.1f')} |" + (f" error: {r['error']}" if r["error"] else ""))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -243,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iters", type=int, default=5,
                    help="round-robin latency rounds (one process per precision; 0: none)")
     p.add_argument("--rounds", type=int, default=1,
-                   help="fresh-process memory passes over every setting")
+                   help="fresh-process memory passes over every setting (0: none)")
     p.add_argument("--edge-run", nargs="*", metavar="ONNX", default=[],
                    help="also the whole-process peak of edge-run --demo with these models "
                         "(each in its own process)")
@@ -281,18 +314,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nedge-run --demo --frames {r['frames']} --model {r['model']} --threads "
               f"{args.threads}: whole-process peak RSS {_mb(r['peak_bytes'])} MiB "
               f"({r['seconds']:.0f} s)" + (f" error: {r['error']}" if r["error"] else ""))
-    print(f"\nmemory: a fresh process per setting and precision ({args.rounds} pass(es), the "
-          f"largest reading), load + {args.warmup} forwards, above the process before the load; "
-          f"MB = MiB. latency: {args.iters} round-robin forwards per setting in one process "
-          f"per precision\n")
-    print("| setting | precision | weights MB | peak MB | load peak MB | steady MB | "
-          "median ms | min ms | load s |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['setting']} | {r['precision']} | {_mb(r['weights_bytes'])} | "
-              f"{_mb(r['peak_bytes'])} | {_mb(r['load_peak_bytes'])} | {_mb(r['steady_bytes'])} | "
-              f"{_fmt(r['median_ms'])} | {_fmt(r['min_ms'])} | {_fmt(r['load_s'], '.1f')} |"
-              + (f" error: {r['error']}" if r["error"] else ""))
+    if rows:
+        _print_table(args, rows)
     print(f"\nload average after: {', '.join(f'{x:.1f}' for x in os.getloadavg())}")
     if args.json:
         Path(args.json).write_text(json.dumps({"rows": rows, "edge_run": runs}, indent=2)

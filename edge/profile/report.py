@@ -224,7 +224,9 @@ def _definitions(report: ProfileReport) -> list[str]:
             "run. Pass --miou with edge-eval metrics files to use measured mIoU.",
             f"- peak mem ({', '.join(sorted(mem_kind))}): high-water mark of load + warm-up "
             "above the level before load (rss_hwm: process RSS, weights included; see "
-            "edge.profile.memory).",
+            "edge.profile.memory); ONNX Runtime sessions as edge-run makes them "
+            "(edge.runtime.DEFAULT_MEMORY, weights of >= 64 MiB memory-mapped from the "
+            "export's .onnx.data).",
             f"- source of the paper's numbers: {report.reference.source}."]
 
 

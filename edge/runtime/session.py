@@ -12,6 +12,20 @@ made ahead with ``edge-kernels build-op --cuda``), and sets thread counts. Error
 are one line: a missing or corrupt model file and unknown providers are user
 errors (exit 2), as is a library not built (the message carries the command
 that builds it); a library the session cannot run is a backend error (exit 1).
+
+Memory (:class:`SessionMemory`, default :data:`DEFAULT_MEMORY`), measured with
+``tools/bench_memory.py`` on DFM-RTFNet (E, RTFNet-50, 320 x 480; 793 MiB of
+FP32 weights, 262 MiB INT8), ORT 1.32, 2 threads, peak RSS of load + 3
+forwards in a fresh process: the FP32 peak is the load, and no session
+option moves it (embedded weights 1843-1860 MiB with the arena, the memory
+pattern, pre-packing or a ``kSameAsRequested`` environment arena on or
+off); weights memory-mapped from the page-aligned external-data file
+(:mod:`export.external_data`) bring it to 1134 MiB. For INT8 (external
+data) the memory pattern costs 36 MiB: 363 MiB with it, 327 MiB without,
+at the same CPU time per forward (541 vs 547 ms, 15 round-robin forwards);
+no arena as well gives 321 MiB for 5 % more CPU time (577 ms), so the arena
+stays. Pre-packing off (INT8 393 MiB) makes INT8 about 4x slower; graph
+optimisation below ``all`` drops the NCHWc / QDQ fusions (INT8 686 MiB).
 """
 
 from __future__ import annotations
@@ -42,7 +56,8 @@ class SessionMemory:
         cpu_arena: ``enable_cpu_mem_arena``: the session's CPU allocator is a
             caching arena (ORT's default, growing in power-of-two steps).
         mem_pattern: ``enable_mem_pattern``: after the first run the session
-            plans all activations into one block per run.
+            plans all activations into one block per run (ORT's default; off
+            here: the block comes on top of what the first run left in the arena).
         prepacking: kernels keep pre-packed copies of their weights (MLAS
             GEMM layouts); off = ``session.disable_prepacking``.
         env_arena: use one process-wide CPU arena registered in the ORT
@@ -54,7 +69,7 @@ class SessionMemory:
     """
 
     cpu_arena: bool = True
-    mem_pattern: bool = True
+    mem_pattern: bool = False
     prepacking: bool = True
     env_arena: bool = False
     optimization: str = "all"
@@ -67,8 +82,8 @@ class SessionMemory:
         return dataclasses.asdict(self)
 
 
-#: what every session gets unless the caller passes ``memory`` (measured:
-#: ``tools/bench_memory.py``, see ``create_session``)
+#: what every session gets unless the caller passes ``memory``: ORT's defaults but no
+#: memory pattern (measured with ``tools/bench_memory.py``, see the module docstring)
 DEFAULT_MEMORY = SessionMemory()
 
 _ENV_ARENA_REGISTERED = False

@@ -74,12 +74,13 @@ def _peak(path) -> int:
 
 def test_external_weights_are_not_held_twice_while_loading(tmp_path):
     """48 MiB of Conv weights, each in a fresh process with create_session's defaults: the
-    embedded file's parsed protobuf holds every weight beside the session's copies; from
-    the aligned external file it does not (measured: 158 vs 110 MiB, ORT 1.32)."""
+    embedded file's parsed protobuf holds the weights beside the session's copies; from
+    the aligned external file it does not (measured, ORT 1.32: 126-162 vs 106-110 MiB,
+    the embedded reading varying with the machine's state)."""
     proto, _ = conv_chain_model(channels=1024, layers=12)
     weights = initializer_bytes(proto)
     save_model(proto, tmp_path / "embedded.onnx", external=False)
     save_model(proto, tmp_path / "external.onnx", external=True)
     embedded, external = _peak(tmp_path / "embedded.onnx"), _peak(tmp_path / "external.onnx")
-    assert external < embedded - 0.75 * weights, (embedded / 2**20, external / 2**20)
+    assert external < embedded - 0.25 * weights, (embedded / 2**20, external / 2**20)
     assert external < 2.5 * weights

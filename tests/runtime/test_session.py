@@ -135,3 +135,6 @@ def test_memory_settings_reach_the_session_options(tmp_path):
         np.testing.assert_allclose(y, conv_chain_reference(x, params), rtol=1e-4, atol=1e-5)
     with pytest.raises(ValueError, match="optimization"):
         SessionMemory(optimization="max")
+    # the default the session module documents (tools/bench_memory.py measured it)
+    assert DEFAULT_MEMORY == SessionMemory(cpu_arena=True, mem_pattern=False, prepacking=True,
+                                           env_arena=False, optimization="all")
