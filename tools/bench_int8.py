@@ -67,15 +67,16 @@ def _optimised_ops(path: Path, threads: int) -> collections.Counter:
     so.log_severity_level = 3
     with tempfile.TemporaryDirectory() as tmp:
         so.optimized_model_filepath = str(Path(tmp) / "opt.onnx")
-        so.register_custom_ops_library(str(kernels.custom_op_library(build=True)))
+        so.register_custom_ops_library(str(kernels.custom_op_library()))
         ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
-        return collections.Counter(n.op_type for n in onnx.load(so.optimized_model_filepath)
-                                   .graph.node)
+        # the op types only: the weights ORT wrote out are not needed (nor always found)
+        graph = onnx.load(so.optimized_model_filepath, load_external_data=False).graph
+        return collections.Counter(n.op_type for n in graph.node)
 
 
 def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     from calibration.int8 import Int8Options, quantize_int8
-    from calibration.int8.report import round_robin_latency
+    from calibration.int8.report import _size_mb, round_robin_latency
     from edge.data.synthetic import SceneConfig, write_dataset
     from edge.metadata import ModelMetadata
     from edge.models.summary import summarise
@@ -137,7 +138,7 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
                      "float_convtranspose": ops.get("ConvTranspose", 0),
                      "dequantize": ops.get("DequantizeLinear", 0),
                      "quantize_s": seconds.get(name),
-                     "mb": paths[name].stat().st_size / 1e6})
+                     "mb": _size_mb(paths[name])})
     return rows
 
 

@@ -230,10 +230,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         numba.set_num_threads(args.threads)
     sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
-    from calibration.int8.report import _cpu_flags
-    from edge.profile.environment import cpu_model
+    from edge.profile.environment import cpu_isa, cpu_model
 
-    print(f"CPU: {cpu_model()} ({', '.join(_cpu_flags()) or 'no AVX2'}), {os.cpu_count()} "
+    print(f"CPU: {cpu_model()} ({', '.join(cpu_isa()) or 'no AVX2'}), {os.cpu_count()} "
           "cores")
     print(f"numba {numba.__version__}, {numba.get_num_threads()} threads, "
           f"load average at start {os.getloadavg()[0]:.2f}; {args.runs} runs (reference "

@@ -297,11 +297,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import onnxruntime
 
-    from calibration.int8.report import _cpu_flags
-    from edge.profile.environment import cpu_model
+    from edge.profile.environment import cpu_isa, cpu_model
 
     print(f"# peak RSS per session setting, ONNX Runtime {onnxruntime.__version__} CPU, "
-          f"{cpu_model()} ({platform.machine()}, {', '.join(_cpu_flags())}), "
+          f"{cpu_model()} ({platform.machine()}, {', '.join(cpu_isa())}), "
           f"{os.cpu_count()} cores, {args.threads} threads, load average "
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}", flush=True)
     with tempfile.TemporaryDirectory(prefix="bench_memory.") as tmp:
