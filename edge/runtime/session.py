@@ -140,6 +140,21 @@ def select_providers(providers: Sequence[str] | None = None) -> list[str]:
     return list(resolve_providers(providers).providers)
 
 
+def _thread_options(options: Any, threads: int | None, spinning: bool,
+                    profile_prefix: str | None) -> None:
+    """Intra-op threads, spinning and ORT's profiler on ``options`` (create_session's args)."""
+    if threads:
+        if threads < 1:
+            raise InputError(f"threads must be >= 1, got {threads}")
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+    if profile_prefix:
+        options.enable_profiling = True
+        options.profile_file_prefix = profile_prefix
+    if not spinning:
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+
+
 def create_session(model_path: str | os.PathLike[str], *,
                    providers: Sequence[str] | None = None,
                    threads: int | None = None,
@@ -191,16 +206,7 @@ def create_session(model_path: str | os.PathLike[str], *,
     memory = DEFAULT_MEMORY if memory is None else memory
     _memory_options(ort, options, memory)
     options.log_severity_level = 3
-    if threads:
-        if threads < 1:
-            raise InputError(f"threads must be >= 1, got {threads}")
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-    if profile_prefix:
-        options.enable_profiling = True
-        options.profile_file_prefix = profile_prefix
-    if not spinning:
-        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    _thread_options(options, threads, spinning, profile_prefix)
     if resolved is None:
         resolved = resolve_providers(providers, fp16=fp16, int8_table=int8_table,
                                      engine_cache=engine_cache, timing_cache=timing_cache,
