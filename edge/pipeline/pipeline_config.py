@@ -59,7 +59,10 @@ class PipelineConfig:
         geometry_threads: numba threads of the geometry stage when the
             threaded runner overlaps it with inference; None = 1 in model mode
             (ONNX Runtime already uses every core; measured +2-3 % pipeline
-            FPS on 2 cores) and numba's default in geometry mode.
+            FPS on 2 cores) and numba's default in geometry mode. The DT and
+            modality kernels are serial (``kernels/modalities_cpu.py``: a
+            parallel region stalled on a shared 2-core machine), so the
+            setting reaches only numba code that runs in parallel.
         probabilities: keep the (K, H, W) class probabilities in results.
     """
 
