@@ -173,12 +173,14 @@ def _print_latency(args: argparse.Namespace, rows: list[dict]) -> None:
               f"{r['gmacs']:.1f} | {r['peak_pct']:.0f} | "
               f"{r['integer_ops']} | {r['float_conv']} | {r['float_convtranspose']} | "
               f"{r['dequantize']} | {r['mb']:.1f} |")
-    target = 0.85 * roof.gemm_ratio
     for r in rows[1:]:
         best = max(r["speedup"], r["min_speedup"])
+        verdicts = [f"0.85 x {kind} ratio {ratio:.2f} = {0.85 * ratio:.2f}: "
+                    f"{'met' if best >= 0.85 * ratio else 'not met'}"
+                    for kind, ratio in (("GEMM", roof.gemm_ratio), ("conv", roof.conv_ratio))]
         print(f"\n{r['variant']}: speed-up {r['speedup']:.2f} (median), {r['min_speedup']:.2f} "
-              f"(min) against the target 0.85 x GEMM ratio {roof.gemm_ratio:.2f} = "
-              f"{target:.2f}: {'met' if best >= target else 'not met'}")
+              f"(min); issue 17's target {verdicts[0]} (against the conv probes: "
+              f"{verdicts[1]})")
     for name, ops in getattr(args, "node_rows", {}).items():
         print(f"\n## where {name}'s time goes (ORT per-node profile, ms per run)\n")
         print("| op type | nodes | ms | % |")

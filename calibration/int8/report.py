@@ -39,6 +39,11 @@ __all__ = ["compare_precisions", "find_checkpoint", "format_markdown", "round_ro
            "write_report"]
 
 _WARMUP = 2
+#: Pause before each timed run of a round-robin (s). ORT's intra-op workers spin for a
+#: while after a run; the next model's run would share the cores with the previous
+#: session's spinning threads. Measured (AMD EPYC, 2 threads, E RTFNet-50): INT8 run
+#: right after an FP32 run 212 ms median, alone 195 ms, after a 50 ms pause 196 ms.
+_PAUSE_S = 0.05
 
 
 def find_checkpoint(model: Path, checkpoint: str | os.PathLike[str] | None) -> Path | None:
@@ -95,7 +100,8 @@ def round_robin_latency(paths: Mapping[str, Path], feed: dict[str, np.ndarray],
     Returns per key the wall time statistics of the runners' own timings (ms:
     ``median``, ``p90``, ``mean``, ``min``, ``max``, ``runs``) and
     ``cpu_median``, the median process CPU time of a run (all threads, ms),
-    which a shared machine's load inflates less than the wall time.
+    which a shared machine's load inflates less than the wall time. Each timed run
+    follows a pause of :data:`_PAUSE_S` (the previous session's threads stop spinning).
     """
     from edge.runtime import OrtRunner
 
@@ -107,6 +113,7 @@ def round_robin_latency(paths: Mapping[str, Path], feed: dict[str, np.ndarray],
     cpu: dict[str, list[float]] = {k: [] for k in runners}
     for _ in range(iters):
         for key, runner in runners.items():
+            time.sleep(_PAUSE_S)
             c0 = time.process_time()
             runner.infer(feed)
             cpu[key].append((time.process_time() - c0) * 1e3)
