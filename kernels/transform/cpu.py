@@ -24,6 +24,7 @@ from numba import njit
 # importing kernels.jit applies DFM_EDGE_NUMBA_CACHE to numba's config; it only has to
 # run before the @njit decorators below (numba binds each kernel's cache there)
 from kernels import jit as _jit  # noqa: F401
+from kernels.transform.pairwise import block_sum
 
 __all__ = ["CpuBackend"]
 
@@ -260,33 +261,7 @@ def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d
     return acc
 
 
-@njit(cache=True)
-def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """numpy's pairwise sum of ``a[lo:lo + n]`` for ``n <= 128`` (one block, no split)."""
-    if n < 8:
-        s = 0.0
-        for i in range(lo, lo + n):
-            s += a[i]
-        return s
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    i = 8
-    while i < n - n % 8:
-        j = lo + i
-        r0 += a[j]
-        r1 += a[j + 1]
-        r2 += a[j + 2]
-        r3 += a[j + 3]
-        r4 += a[j + 4]
-        r5 += a[j + 5]
-        r6 += a[j + 6]
-        r7 += a[j + 7]
-        i += 8
-    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        s += a[lo + i]
-        i += 1
-    return s
+_block_sum = njit(cache=True)(block_sum)
 
 
 @njit(cache=True)

@@ -14,7 +14,7 @@ The same stages as ``road_line.py`` (stage 2: :func:`_hough_line`; stage 3:
   device, so the coarse and fine passes run back to back without a host copy);
 - ``_k_strip_plane``: one thread replays ``_strip_plane`` on the strip votes,
   with numpy's pairwise summation order for the masked sums
-  (:func:`_np_sum`), so the coarse plane is the CPU's to the last bit.
+  (:mod:`kernels.transform.pairwise`), so the coarse plane is the CPU's to the last bit.
 
 Float64 is used for the per-cell intercepts and the scores, as the CPU does
 (a few thousand cells, not pixels). Tested by ``tests/kernels/test_transform_cuda.py``
@@ -32,6 +32,7 @@ from numba import cuda, float64, int32, int64
 from kernels import jit as _jit  # noqa: F401  (numba cache set-up)
 from kernels.transform import cuda_buffers as buffers
 from kernels.transform.options import DTOptions
+from kernels.transform.pairwise import block_sum
 
 __all__ = ["MAX_BINS", "MAX_STRIPS", "device_line", "device_strip_plane"]
 
@@ -151,32 +152,7 @@ def device_line(hist: Any, opts: DTOptions) -> tuple[float, float] | None:
 # ----------------------------------------------------------------------------- strip plane
 
 
-@cuda.jit(device=True)
-def _np_sum(buf, n):  # noqa: ANN001
-    """Sum of ``buf[:n]`` in numpy's pairwise order (``n <= 128``: 8 lanes, then a tree)."""
-    if n < 8:
-        s = 0.0
-        for i in range(n):
-            s += buf[i]
-        return s
-    r0, r1, r2, r3 = buf[0], buf[1], buf[2], buf[3]
-    r4, r5, r6, r7 = buf[4], buf[5], buf[6], buf[7]
-    i = 8
-    while i < n - n % 8:
-        r0 += buf[i]
-        r1 += buf[i + 1]
-        r2 += buf[i + 2]
-        r3 += buf[i + 3]
-        r4 += buf[i + 4]
-        r5 += buf[i + 5]
-        r6 += buf[i + 6]
-        r7 += buf[i + 7]
-        i += 8
-    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        s += buf[i]
-        i += 1
-    return s
+_np_sum = cuda.jit(device=True)(block_sum)
 
 
 @cuda.jit(device=True)
@@ -187,7 +163,7 @@ def _masked_sum(a, b, c, keep, k_strips, buf):  # noqa: ANN001
         if keep[k]:
             buf[n] = a[k] * b[k] * c[k]
             n += 1
-    return _np_sum(buf, n)
+    return _np_sum(buf, 0, n)
 
 
 @cuda.jit(cache=True)
@@ -217,7 +193,7 @@ def _k_strip_plane(acc, h, w, win, bin_width, line_tol, out):  # noqa: ANN001
         for b in range(lo, hi):
             buf[b - lo] = (b + 0.5) * acc[k, b]
             weight += acc[k, b]
-        centre[k] = _np_sum(buf, hi - lo) / max(weight, 1) * bin_width
+        centre[k] = _np_sum(buf, 0, hi - lo) / max(weight, 1) * bin_width
         votes[k] = float64(peak_score)
         best_votes = max(best_votes, votes[k])
         first = (k * w + k_strips - 1) // k_strips
