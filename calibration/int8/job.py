@@ -88,9 +88,9 @@ def quantize_int8(model: str | os.PathLike[str], data: str | os.PathLike[str],
                                 plugins=trt and form == "custom")
         trt_check = check_for_tensorrt(staged, opts) if trt else None
         table = write_table(q.ranges.data, tensor_names(proto), out_path, workdir)
-        data = staged.with_name(staged.name + ".data")
-        if data.exists():
-            os.replace(data, out_path.with_name(data.name))
+        data_file = staged.with_name(staged.name + ".data")
+        if data_file.exists():
+            os.replace(data_file, out_path.with_name(data_file.name))
         os.replace(staged, out_path)
         options_path = write_json_atomic(report_path(out_path, "options"), {
             "model": str(model), "data": str(data),

@@ -123,6 +123,9 @@ def test_int8_end_to_end(smoke_model, tmp_path, capsys):
     assert (tmp_path / "smoke.int8.report.md").read_text().startswith("# INT8 report")
     options = json.loads((tmp_path / "smoke.int8.options.json").read_text())
     assert options["options"]["method"] == "entropy" and options["form"] == "custom"
+    # the resolved config names the inputs: the model and the calibration data set
+    assert options["model"] == str(smoke_model.onnx)
+    assert options["data"] == str(smoke_model.val_dir)
 
 
 def test_int8_user_errors_exit_2(smoke_model, tmp_path, capsys):
