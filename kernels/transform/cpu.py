@@ -24,7 +24,7 @@ from numba import njit
 # importing kernels.jit applies DFM_EDGE_NUMBA_CACHE to numba's config; it only has to
 # run before the @njit decorators below (numba binds each kernel's cache there)
 from kernels import jit as _jit  # noqa: F401
-from kernels.transform.pairwise import block_sum
+from kernels.transform.pairwise import block_sum, peak_window
 
 __all__ = ["CpuBackend"]
 
@@ -262,6 +262,7 @@ def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d
 
 
 _block_sum = njit(cache=True)(block_sum)
+_peak_window = njit(cache=True)(peak_window)
 
 
 @njit(cache=True)
@@ -344,12 +345,8 @@ def _strip_peaks(acc: np.ndarray, win: int, bin_width: float
             if window > best:
                 best = window
                 peak = e
-        lo, hi = max(peak - win, 0), min(peak + win + 1, n_bins)
-        weight = 0
-        for b in range(lo, hi):
-            buf[b - lo] = (b + 0.5) * acc[k, b]
-            weight += acc[k, b]
-        centre[k] = _pairwise_sum(buf, 0, hi - lo) / max(weight, 1) * bin_width
+        n, weight = _peak_window(acc, k, peak, win, n_bins, buf)
+        centre[k] = _pairwise_sum(buf, 0, n) / max(weight, 1) * bin_width
         votes[k] = best
     return votes, centre
 

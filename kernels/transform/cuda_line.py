@@ -32,7 +32,7 @@ from numba import cuda, float64, int32, int64
 from kernels import jit as _jit  # noqa: F401  (numba cache set-up)
 from kernels.transform import cuda_buffers as buffers
 from kernels.transform.options import DTOptions
-from kernels.transform.pairwise import block_sum
+from kernels.transform.pairwise import block_sum, peak_window
 
 __all__ = ["MAX_BINS", "MAX_STRIPS", "device_line", "device_strip_plane"]
 
@@ -153,6 +153,7 @@ def device_line(hist: Any, opts: DTOptions) -> tuple[float, float] | None:
 
 
 _np_sum = cuda.jit(device=True)(block_sum)
+_peak_window = cuda.jit(device=True)(peak_window)
 
 
 @cuda.jit(device=True)
@@ -188,12 +189,8 @@ def _k_strip_plane(acc, h, w, win, bin_width, line_tol, out):  # noqa: ANN001
                 score += acc[k, b]
             if score > peak_score:
                 peak, peak_score = e, score
-        lo, hi = max(peak - win, 0), min(peak + win + 1, n_bins)
-        weight = 0
-        for b in range(lo, hi):
-            buf[b - lo] = (b + 0.5) * acc[k, b]
-            weight += acc[k, b]
-        centre[k] = _np_sum(buf, 0, hi - lo) / max(weight, 1) * bin_width
+        n, weight = _peak_window(acc, k, peak, win, n_bins, buf)
+        centre[k] = _np_sum(buf, 0, n) / max(weight, 1) * bin_width
         votes[k] = float64(peak_score)
         best_votes = max(best_votes, votes[k])
         first = (k * w + k_strips - 1) // k_strips
