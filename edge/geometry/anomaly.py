@@ -40,6 +40,8 @@ road region of :mod:`edge.geometry.segment`. The rules, in order:
    flicker from frame to frame; obstacles stay. The pipeline marks an
    unconfirmed one background (not drivable either).
 
+Rule 6, the outline from the colour image, is :mod:`edge.geometry.colour`.
+
 Tested by ``tests/geometry/test_anomaly.py``.
 """
 

@@ -40,6 +40,10 @@ The project's reading, step by step:
    ``min_height`` tall, grown by hysteresis, kept when at least
    ``min_area`` cm^2; on sequences, persistence over ``persist_k`` of
    ``persist_n`` frames (the pipeline's, :class:`edge.geometry.anomaly.Persistence`).
+6. **Outline by colour** (:mod:`edge.geometry.colour`): each anomaly's
+   outline is GrabCut's cut in a band around it (depth edges bleed, colour
+   edges are sharp); an anomaly colour does not confirm is dropped unless
+   it rises or sinks by ``detect_height``.
 
 A degraded DT (no road plane found, implausible roll) gives an empty
 result (all background): geometry without a road model cannot say what is
@@ -65,6 +69,7 @@ import numpy as np
 from edge._kernels import kernels
 from edge.errors import ConfigError
 from edge.geometry.anomaly import find_anomalies
+from edge.geometry.colour import refine_by_colour
 from edge.geometry.noise import RoadGeometry, road_geometry, sensor_sigma
 
 __all__ = ["GeometryConfig", "GeometryResult", "noise_sensor", "segment_geometry"]
@@ -98,6 +103,11 @@ class GeometryConfig:
             area on the road region is the road's border, not an anomaly.
         persist_k, persist_n: on sequences an anomaly must be seen in
             ``persist_k`` of ``persist_n`` frames (1 of 1: off).
+        colour_refine: take each anomaly's outline from the colour image and
+            drop the ones colour does not confirm, unless geometrically sure
+            (rule 6, :mod:`edge.geometry.colour`).
+        colour_band: the least band, pixels, in which rule 6 may move an
+            outline (half a 9-pixel matching window).
         appearance: split the ground by the chroma of the patch ahead.
         appearance_threshold: kept ground's chroma likelihood, as a fraction
             of the seed's mode (0..1).
@@ -124,6 +134,8 @@ class GeometryConfig:
     on_road: float = 0.5
     persist_k: int = 1
     persist_n: int = 1
+    colour_refine: bool = True
+    colour_band: int = 4
     appearance: bool = True
     appearance_threshold: float = 0.1
     seed_fraction: float = 0.25
@@ -156,6 +168,8 @@ class GeometryConfig:
             value = getattr(self, name)
             if not 0 <= value < 1:
                 raise ConfigError(f"geometry.{name}={value} must be in [0, 1)")
+        if self.colour_band < 1:
+            raise ConfigError(f"geometry.colour_band={self.colour_band} must be >= 1 pixel")
         if self.min_row_pixels < 1:
             raise ConfigError(f"geometry.min_row_pixels={self.min_row_pixels} must be >= 1")
 
@@ -324,8 +338,11 @@ def segment_geometry(rgb: np.ndarray, disparity: np.ndarray, dt: Any,
     # a match that lies left of the right image's first column cannot be right
     inside = disparity <= np.arange(w, dtype=np.float32)[None, :]
     masks = find_anomalies(geo, valid, region, road, inside, cfg)
+    anomaly = masks.anomaly
+    if cfg.colour_refine and anomaly.any():
+        anomaly = refine_by_colour(rgb, anomaly, masks.strong, geo, cfg)
     classes = np.zeros((h, w), np.uint8)
     classes[extent] = 1
-    classes[masks.anomaly] = 2
+    classes[anomaly] = 2
     return GeometryResult(classes, ground, region, deviation, split is not None, geo,
                           masks.strong, masks.sure)

@@ -20,6 +20,8 @@ def _plane() -> np.ndarray:
 
 
 def _run(disp: np.ndarray, **cfg) -> np.ndarray:
+    """Rules 1-4 on a flat grey image (rule 6, the colour outline, has its own tests)."""
+    cfg.setdefault("colour_refine", False)
     rgb = np.full((H, W, 3), 110, np.uint8)
     res = segment_geometry(rgb, disp, kernels.transform_disparity(_plane()),
                            GeometryConfig(**cfg), intrinsics=INTR)
@@ -73,6 +75,7 @@ def test_the_pipeline_applies_persistence_on_sequences():
     disp = _plane()
     disp[80:92, 40:60] += 6.0
     rgb = np.full((H, W, 3), 110, np.uint8)
+    rgb[80:92, 40:60] = (200, 40, 40)          # a red box (rule 6 cuts it out by colour)
     config = PipelineConfig(geometry=GeometryConfig(persist_k=2, persist_n=3))
     pipe = Pipeline(config=config, precompile=False, intrinsics=INTR)
     first = pipe.process(rgb, disparity=disp)

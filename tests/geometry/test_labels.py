@@ -20,7 +20,9 @@ def _frame():
     disp[80:92, 60:80] += 6.0                 # an obstacle
     disp[100:104, 20:30] = 0.0                # a hole in the road
     disp[60:64, 100:110] += 0.6               # 2.4 sigma: inside the ground window's margin
-    return np.full((H, W, 3), 100, np.uint8), disp
+    rgb = np.full((H, W, 3), 100, np.uint8)
+    rgb[80:92, 60:80] = (200, 40, 40)         # the obstacle is red (rule 6 cuts it by colour)
+    return rgb, disp
 
 
 def test_labels_ignore_holes_far_range_and_near_thresholds():

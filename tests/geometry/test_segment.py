@@ -59,6 +59,8 @@ def test_obstacle_and_pothole_on_a_plane_are_anomalies():
     # a 1.5 cm dip (2 px) is under min_height: road, not an anomaly
     disp[100:110, 20:40] -= 2.0
     rgb = np.full((120, 160, 3), 128, np.uint8)
+    rgb[70:96, 70:90] = (200, 40, 40)                 # a red box
+    rgb[100:110, 120:140] = 60                        # the pothole's shadowed inside
     dt = kernels.transform_disparity(disp)
     assert dt.ok
     res = segment_geometry(rgb, disp, dt)

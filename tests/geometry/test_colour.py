@@ -1,0 +1,68 @@
+"""Rule 6: the anomaly's outline from the colour image, and colour as the second cue."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edge._kernels import kernels
+from edge.geometry.segment import GeometryConfig, segment_geometry
+
+H, W = 120, 160
+INTR = kernels.Intrinsics(120.0, 120.0, 79.5, 59.5, 0.12)
+
+
+def _plane() -> np.ndarray:
+    v = np.mgrid[0:H, 0:W][0].astype(np.float32)
+    d = -20.0 + 0.5 * v
+    return np.where(d > 0.5, d, 0).astype(np.float32)
+
+
+def _road_rgb(seed: int = 0) -> np.ndarray:
+    """A grey road with pixel noise (std 6 grey levels)."""
+    rng = np.random.default_rng(seed)
+    return np.clip(rng.normal(120, 6, (H, W, 3)), 0, 255).astype(np.uint8)
+
+
+def _segment(rgb: np.ndarray, disp: np.ndarray, **cfg):
+    return segment_geometry(rgb, disp, kernels.transform_disparity(_plane()),
+                            GeometryConfig(**cfg), intrinsics=INTR)
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum() / (a | b).sum())
+
+
+def test_the_outline_follows_the_colour_edge_not_the_fattened_depth():
+    truth = np.zeros((H, W), bool)
+    truth[70:90, 60:80] = True
+    rgb = _road_rgb()
+    rgb[truth] = (190, 50, 40)                         # a red box
+    disp = _plane()
+    # its disparity spread 6 px left of its colour silhouette and 2 px wider (depth bleed
+    # and a registration offset), at the height of its top
+    disp[70:90, 52:76] = disp[89, 60] + 6.0
+    raw = _segment(rgb, disp, colour_refine=False).classes == 2
+    refined = _segment(rgb, disp).classes == 2
+    assert _iou(raw, truth) < 0.65
+    assert _iou(refined, truth) > 0.9
+    again = _segment(rgb, disp).classes == 2
+    assert np.array_equal(refined, again)              # seeded: one answer per frame
+
+
+def test_a_shallow_blob_without_colour_is_dropped_a_sure_one_is_kept():
+    rgb = _road_rgb(1)
+    for rise, sure in ((6.0, False), (20.0, True)):
+        disp = _plane()
+        disp[76:92, 50:90] += rise
+        raw = _segment(rgb, disp, colour_refine=False)
+        height = float(np.median(raw.geometry.height[76:92, 50:90]))
+        # 6 px over the road at d ~ 23 px: ~5 cm, in reach of correlated noise; 20 px: ~11 cm
+        assert (0.02 < height < 0.1) if not sure else height > 0.1
+        assert (raw.classes[76:92, 50:90] == 2).all()          # rules 1-4 find both
+        found = _segment(rgb, disp).classes[76:92, 50:90] == 2
+        assert found.all() if sure else not found.any(), (rise, height)
+    # the shallow blob with a colour of its own stands out: kept
+    disp = _plane()
+    disp[80:92, 60:80] += 6.0
+    rgb[80:92, 60:80] = (40, 60, 170)
+    assert (_segment(rgb, disp).classes[82:90, 62:78] == 2).all()
