@@ -54,14 +54,16 @@ by CI.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -130,15 +132,24 @@ def _variants(text: str | None, default: tuple[str, ...]) -> list[str]:
     return list(dict.fromkeys(given))
 
 
-def _variant(spec: str) -> tuple[Any, int | None]:
-    """A ``--compare`` setting -> (StereoConfig, OpenCV threads or None)."""
+class Setting(NamedTuple):
+    """A ``--compare`` setting: the matcher's config and the geometry thread's nice value."""
+
+    stereo: Any
+    nice: int | None
+
+
+def _variant(spec: str) -> tuple[Setting, int | None]:
+    """A ``--compare`` setting -> (Setting, OpenCV threads or None)."""
     from edge.geometry.stereo import StereoConfig
     from edge.overrides import apply_overrides, parse_set_args
 
     values = parse_set_args(kv.strip() for kv in spec.split(",") if kv.strip() != "default")
     cv_threads = values.pop("cv_threads", None)
+    nice = values.pop("nice", None)
     stereo = apply_overrides(StereoConfig(), values, source=f"--compare {spec!r}")
-    return stereo, None if cv_threads is None else int(cv_threads)
+    return Setting(stereo, None if nice is None else int(nice)), (
+        None if cv_threads is None else int(cv_threads))
 
 
 def _set_cv_threads(n: int | None, default: int) -> None:
@@ -170,13 +181,19 @@ def _serial_cpu(pipe: Any, feed: Any, frames: list[Any], variants: list[Any],
     post_cpu = _cpu_ms(lambda _: class_map(to_source_resolution(softmax(logits), h, w)), [0],
                        repeats=20)                   # inference_stage's post-processing
     geometry_cpu: dict[str, float] = {}
-    pipe.configure_geometry_thread()
-    for _ in range(3):                               # round-robin, min: no order effect
-        for spec, stereo, cv_threads in variants:
-            _set_cv_threads(cv_threads, cv_default)
-            pipe.matcher = StereoMatcher(stereo)
-            cpu = _cpu_ms(pipe.geometry_stage, frames, repeats=1)
-            geometry_cpu[spec] = min(cpu, geometry_cpu.get(spec, cpu))
+
+    def measure() -> None:                           # in a thread set up as the runner's
+        pipe.configure_geometry_thread()
+        for _ in range(3):                           # round-robin, min: no order effect
+            for spec, stereo, cv_threads in variants:
+                _set_cv_threads(cv_threads, cv_default)
+                pipe.matcher = StereoMatcher(stereo.stereo)
+                cpu = _cpu_ms(pipe.geometry_stage, frames, repeats=1)
+                geometry_cpu[spec] = min(cpu, geometry_cpu.get(spec, cpu))
+
+    worker = threading.Thread(target=measure)
+    worker.start()
+    worker.join()
     _set_cv_threads(None, cv_default)
     return model_cpu, post_cpu, geometry_cpu
 
@@ -217,9 +234,10 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
             times.append(time.perf_counter() - t0)
         model_round_fps = per_round / (time.perf_counter() - t_round)
         model_cpu_s += time.process_time() - c0
-        for spec, stereo, cv_threads in variants:
+        for spec, setting, cv_threads in variants:
             _set_cv_threads(cv_threads, cv_default)
-            pipe.matcher = StereoMatcher(stereo)
+            pipe.config = dataclasses.replace(pipe.config, geometry_nice=setting.nice)
+            pipe.matcher = StereoMatcher(setting.stereo)
             c0 = time.process_time()
             summary = run(ReplaySource(frames, per_round), pipe,
                           RunOptions(progress=False, drop="none"))
@@ -263,7 +281,6 @@ def _score_matching(disp: Any, frame: Any, counts: dict[str, int]) -> None:
 
 
 def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
-    import dataclasses
 
     import cv2
 
@@ -282,7 +299,8 @@ def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
     cv_default = cv2.getNumThreads()
     rows = []
     for spec in _variants(args.compare, DEFAULT_VARIANTS):
-        stereo, cv_threads = _variant(spec)
+        setting, cv_threads = _variant(spec)
+        stereo = setting.stereo
         _set_cv_threads(cv_threads, cv_default)
         matcher = StereoMatcher(stereo)
         matcher.compute(scenes[0].rgb, scenes[0].right)               # build + warm

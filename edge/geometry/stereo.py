@@ -37,6 +37,16 @@ not win it back: the small anomalies are lost), so the default stays 1. At 4
 the anomalies are gone (anomaly IoU 1 %, > 1 px 8.5 %): for sources much larger
 than the model's input only.
 
+``row_downscale`` (default 1) matches on every k-th row only (each matched
+row the area average of k input rows), the columns at ``downscale``: on
+rectified images a row is an epipolar line, so the disparity keeps its
+full horizontal resolution and 1/16 px quantum, and only the rows are
+interpolated back (``_upsample``). Measured on the rendered 320x480 pairs
+(``--matching-accuracy --compare "default;row_downscale=2;downscale=2"``):
+CPU 25.0 -> 18.1 ms per pair (min; SGBM's per-row passes halve, its setup
+and the left padding do not), > 3 px 0.12 -> 0.13 %, geometry-mode anomaly
+IoU 65.2 -> 63.3 % (``downscale=2``: 6.9 ms, 0.33 %, 59.5 %).
+
 ``sgbm_mode`` picks OpenCV's SGBM variant: ``3way`` (default; 3 directions,
 parallel), ``sgbm`` (5 directions in one pass, single-threaded), ``hh4``
 (4 directions, parallel), ``hh`` (full 8-direction, memory-heavy).
@@ -88,6 +98,10 @@ class StereoConfig:
             :data:`MAX_DOWNSCALE`); the disparity is returned at the input
             resolution in its pixels. ``num_disparities`` and ``block_size``
             are then in pixels of the matched (smaller) images.
+        row_downscale: match on 1 / row_downscale of the rows as well (1 to
+            :data:`MAX_DOWNSCALE`; each matched row the average of that many
+            input rows), the columns at ``downscale``: the disparity keeps the
+            full horizontal resolution (see the module docstring).
     """
 
     method: str = "sgbm"
@@ -102,6 +116,7 @@ class StereoConfig:
     pad_left: bool = True
     sgbm_mode: str = "3way"
     downscale: int = 1
+    row_downscale: int = 1
 
     def __post_init__(self) -> None:
         if self.method not in STEREO_METHODS:
@@ -113,6 +128,9 @@ class StereoConfig:
         if not 1 <= self.downscale <= MAX_DOWNSCALE:
             raise ConfigError(f"stereo.downscale={self.downscale} must be 1 (full resolution) "
                               f"to {MAX_DOWNSCALE}, e.g. 2 for half resolution")
+        if not 1 <= self.row_downscale <= MAX_DOWNSCALE:
+            raise ConfigError(f"stereo.row_downscale={self.row_downscale} must be 1 (every "
+                              f"row) to {MAX_DOWNSCALE}, e.g. 2 to match every other row")
         if self.num_disparities is not None and (
                 self.num_disparities < 16 or self.num_disparities % 16):
             good = max(16, int(math.ceil(self.num_disparities / 16)) * 16)
@@ -221,11 +239,11 @@ class StereoMatcher:
     def _grey(self, img: np.ndarray) -> np.ndarray:
         """(H, W) uint8 grey image at the matched resolution (area-averaged when smaller)."""
         grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
-        f = self.config.downscale
-        if f == 1:
+        f, r = self.config.downscale, self.config.downscale * self.config.row_downscale
+        if r == 1:
             return grey
         h, w = grey.shape
-        return cv2.resize(grey, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
+        return cv2.resize(grey, (max(1, w // f), max(1, h // r)), interpolation=cv2.INTER_AREA)
 
 
 def _upsample(disp: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -37,7 +37,8 @@ __all__ = ["FLAG_KEYS", "MAX_SIDE", "SOURCE_KINDS", "SourceSpec", "execute", "pa
 
 log = logging.getLogger("edge.pipeline")
 
-_TOP_KEYS = ("disparity", "roll", "threads", "geometry_threads", "probabilities")
+_TOP_KEYS = ("disparity", "roll", "threads", "geometry_threads", "geometry_nice",
+             "probabilities")
 #: edge-run's flags that set a ``--set`` key: keyword of :func:`pipeline_config` -> key.
 FLAG_KEYS = {"stereo": "stereo.method", "disparity": "disparity", "roll": "roll",
              "threads": "threads", "anomaly_threshold": "geometry.anomaly_threshold"}

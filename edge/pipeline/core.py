@@ -48,6 +48,7 @@ from edge.pipeline.pipeline_config import (
     PipelineConfig,
     default_intrinsics,
 )
+from edge.pipeline.priority import GEOMETRY_NICE, yield_priority
 from edge.pipeline.result import PipelineResult, Prepared
 from edge.rig import Rig, load_rig
 from edge.runtime.protocol import Runner
@@ -191,6 +192,11 @@ class Pipeline:
         Called by the runner in its geometry thread (numba's setting is per
         thread); returns the count set, or None when numba's default stays.
         """
+        nice = self.config.geometry_nice
+        if nice is None and self.mode == "model":
+            nice = GEOMETRY_NICE
+        if nice:
+            yield_priority(nice)
         n = self.config.geometry_threads
         if n is None and self.mode == "model":
             n = 1
@@ -366,6 +372,7 @@ class Pipeline:
             "provider_settings": getattr(self.runner, "provider_settings", None),
             "threads": self.config.threads,
             "geometry_threads": self.config.geometry_threads,
+            "geometry_nice": self.config.geometry_nice,
         }
         if self.mode == "geometry":
             out["geometry"] = dataclasses.asdict(self.config.geometry)

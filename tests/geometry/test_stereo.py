@@ -118,6 +118,22 @@ def test_half_resolution_matching_is_in_input_pixels_within_bounds(wide_scene):
     assert half.min() == 0.0 and half.max() <= full.max() + 2.0
 
 
+def test_matching_every_other_row_keeps_full_horizontal_resolution(wide_scene):
+    truth = wide_scene.disparity
+    m = StereoMatcher(StereoConfig(row_downscale=2))
+    rows = m.compute(wide_scene.rgb, wide_scene.right)
+    assert rows.shape == truth.shape and rows.dtype == np.float32
+    assert m.params["num_disparities"] == StereoMatcher().config.resolved(
+        truth.shape[1])["num_disparities"]              # the width, and so the range, kept
+    err, both = _errors(rows, truth)
+    assert both.mean() > 0.95
+    assert np.median(err) < 0.5 and (err > 1).mean() < 0.03 and (err > 3).mean() < 0.01
+    # the columns at full resolution: closer to the truth than matching at half of both
+    half_err, _ = _errors(StereoMatcher(StereoConfig(downscale=2)).compute(
+        wide_scene.rgb, wide_scene.right), truth)
+    assert np.median(err) < 0.8 * np.median(half_err)
+
+
 def test_upsampling_never_blends_a_no_match_into_a_match():
     from edge.geometry.stereo import _upsample
 
@@ -149,3 +165,5 @@ def test_bad_mode_and_downscale():
     for bad in (0, 5):
         with pytest.raises(ConfigError, match=f"downscale={bad} must be 1"):
             StereoConfig(downscale=bad)
+        with pytest.raises(ConfigError, match=f"row_downscale={bad} must be 1"):
+            StereoConfig(row_downscale=bad)
