@@ -25,20 +25,25 @@ image gives its outline:
   size.
 - A component whose cut holds none of its strong pixels, or less than
   ``min_area`` cm^2, does not stand out from the road in colour either.
-  It is kept (unrefined) only when it is *geometrically sure*: ``min_area`` cm^2 of
-  its strong pixels rise or sink by at least ``detect_height`` (where the
-  sure range of rule 1 puts that ``anomaly_sigmas`` sigmas out). A smaller
-  departure is within reach of the sensor's spatially correlated noise (a
-  D415's depth error is smooth over tens of pixels, so one 3-sigma
-  excursion is a blob of hundreds of pixels, not one pixel: the per-pixel
-  false-alarm rate of rule 2 does not hold per blob) and needs this second,
-  independent cue.
+  It is kept (unrefined) only when it is *geometrically sure*: its strong
+  pixels depart from the road by a median of ``sure_sigmas`` (5) noise
+  sigmas. The sensor's noise is spatially correlated (a D415's depth error
+  is smooth over tens of pixels; SGBM's over its window and penalties), so
+  a frame holds only some thousand independent samples, not one per pixel:
+  a 3-sigma excursion (1.3e-3 per sample) is then about one blob of
+  hundreds of pixels per frame, which rules 1-4 cannot tell from a small
+  obstacle, while a 5-sigma one (2.9e-7) is about one in three thousand
+  frames. GMRP sample1's 3.5 cm dip beside the wall (a median of 3.9
+  sigmas) is such a blob; the rendered scenes' potholes, textured like
+  the road around them, depart by 5-12 sigmas and stay.
 
-The cost: a grey obstacle lower than ``detect_height`` on a grey road is
-missed (colour cannot confirm it); a robot that prefers false alarms turns
-the rule off with ``geometry.colour_refine=false``. On the rendered SGBM
-scenes (40 held-out seeds) the rule raises anomaly IoU from 0.540 to 0.651
-and precision from 0.79 to 0.91, at about 11 ms per 320 x 240 frame.
+The cost: an object that looks like the road and departs by less than 5
+sigmas is missed; a robot that prefers false alarms turns the rule off
+with ``geometry.colour_refine=false``. Measured on SGBM disparities of
+rendered scenes (320 x 240), off -> on: 40 held-out seeds anomaly IoU
+0.540 -> 0.629 (precision 0.79 -> 0.91); 48 frames of two rendered drives
+(the self-supervised bench's scenes) 0.337 -> 0.330 (precision 0.71 ->
+0.85); about 11 ms more per frame.
 Tested by ``tests/geometry/test_colour.py`` and, on the two real GMRP
 frames, ``tests/geometry/test_real_frames.py``.
 """
@@ -65,10 +70,10 @@ def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, g
         rgb: (H, W, 3) uint8 RGB image the disparity is registered to.
         anomaly: (H, W) bool, the anomalies of rules 1-4.
         strong: (H, W) bool, their strong pixels (rule 2).
-        geo: the frame's :class:`edge.geometry.noise.RoadGeometry` (``height``
-            metres, ``area`` cm^2 per pixel).
+        geo: the frame's :class:`edge.geometry.noise.RoadGeometry` (``residual``
+            and ``sigma_d`` pixels, ``area`` cm^2 per pixel).
         cfg: the :class:`edge.geometry.segment.GeometryConfig` (``colour_band``
-            pixels, ``min_area`` cm^2, ``detect_height`` metres).
+            pixels, ``min_area`` cm^2, ``anomaly_sigmas`` and ``sure_sigmas``).
 
     Returns:
         (H, W) bool, the refined anomaly mask.
@@ -77,7 +82,6 @@ def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, g
     n, labels, stats, _ = cv2.connectedComponentsWithStats(anomaly.view(np.uint8))
     out = np.zeros((h, w), bool)
     bgr = np.ascontiguousarray(rgb[..., ::-1])
-    sure = strong & (np.abs(geo.height) >= cfg.detect_height)
     slope = _row_slope(geo.road_disparity)
     floor = max(cfg.min_area, 1e-9)
     for k in range(1, n):
@@ -92,9 +96,17 @@ def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, g
         cut = _grabcut(bgr[window], comp, band)
         if (cut & strong[window]).any() and geo.area[window][cut].sum() >= floor:
             out[window] |= cut
-        elif geo.area[window][comp & sure[window]].sum() >= floor:
+        elif _sure(comp & strong[window], geo, window, cfg.sure_sigmas):
             out[window] |= comp
     return out
+
+
+def _sure(seeds: np.ndarray, geo: Any, window: tuple[slice, slice], sigmas: float) -> bool:
+    """Whether a component's strong pixels (``seeds``, in ``window``) depart by a median of
+    at least ``sigmas`` noise sigmas."""
+    z = np.abs(geo.residual[window][seeds]) / np.maximum(geo.sigma_d[window][seeds],
+                                                         np.float32(1e-6))
+    return bool(z.size) and float(np.median(z)) >= sigmas
 
 
 def _row_slope(road_disparity: np.ndarray) -> float:

@@ -43,7 +43,7 @@ The project's reading, step by step:
 6. **Outline by colour** (:mod:`edge.geometry.colour`): each anomaly's
    outline is GrabCut's cut in a band around it (depth edges bleed, colour
    edges are sharp); an anomaly colour does not confirm is dropped unless
-   it rises or sinks by ``detect_height``.
+   it departs by a median of ``sure_sigmas`` noise sigmas.
 
 A degraded DT (no road plane found, implausible roll) gives an empty
 result (all background): geometry without a road model cannot say what is
@@ -106,6 +106,8 @@ class GeometryConfig:
         colour_refine: take each anomaly's outline from the colour image and
             drop the ones colour does not confirm, unless geometrically sure
             (rule 6, :mod:`edge.geometry.colour`).
+        sure_sigmas: rule 6 keeps an anomaly colour does not confirm when its
+            strong pixels depart by a median of this many noise sigmas.
         colour_band: the least band, pixels, in which rule 6 may move an
             outline (half a 9-pixel matching window).
         appearance: split the ground by the chroma of the patch ahead.
@@ -135,6 +137,7 @@ class GeometryConfig:
     persist_k: int = 1
     persist_n: int = 1
     colour_refine: bool = True
+    sure_sigmas: float = 5.0
     colour_band: int = 4
     appearance: bool = True
     appearance_threshold: float = 0.1
@@ -168,6 +171,9 @@ class GeometryConfig:
             value = getattr(self, name)
             if not 0 <= value < 1:
                 raise ConfigError(f"geometry.{name}={value} must be in [0, 1)")
+        if not self.sure_sigmas >= self.anomaly_sigmas:
+            raise ConfigError(f"geometry.sure_sigmas={self.sure_sigmas} must be >= "
+                              f"anomaly_sigmas={self.anomaly_sigmas}")
         if self.colour_band < 1:
             raise ConfigError(f"geometry.colour_band={self.colour_band} must be >= 1 pixel")
         if self.min_row_pixels < 1:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from edge._kernels import kernels
 from edge.geometry.segment import GeometryConfig, segment_geometry
@@ -49,20 +50,21 @@ def test_the_outline_follows_the_colour_edge_not_the_fattened_depth():
     assert np.array_equal(refined, again)              # seeded: one answer per frame
 
 
-def test_a_shallow_blob_without_colour_is_dropped_a_sure_one_is_kept():
+def test_a_blob_colour_does_not_confirm_is_kept_only_when_geometrically_sure():
     rgb = _road_rgb(1)
-    for rise, sure in ((6.0, False), (20.0, True)):
+    noise = {"stereo_sigma": 1.0}                      # sigma_d 1 px: z = the rise in pixels
+    for rise, sure in ((4.0, False), (8.0, True)):
         disp = _plane()
         disp[76:92, 50:90] += rise
-        raw = _segment(rgb, disp, colour_refine=False)
-        height = float(np.median(raw.geometry.height[76:92, 50:90]))
-        # 6 px over the road at d ~ 23 px: ~5 cm, in reach of correlated noise; 20 px: ~11 cm
-        assert (0.02 < height < 0.1) if not sure else height > 0.1
+        raw = _segment(rgb, disp, colour_refine=False, **noise)
+        z = raw.geometry.residual[76:92, 50:90] / raw.geometry.sigma_d[76:92, 50:90]
+        assert np.median(z) == pytest.approx(rise, abs=0.01)
         assert (raw.classes[76:92, 50:90] == 2).all()          # rules 1-4 find both
-        found = _segment(rgb, disp).classes[76:92, 50:90] == 2
-        assert found.all() if sure else not found.any(), (rise, height)
+        found = _segment(rgb, disp, **noise).classes[76:92, 50:90] == 2
+        # a median of 4 sigmas: within reach of correlated noise; 8 >= sure_sigmas (5)
+        assert found.all() if sure else not found.any(), (rise, found.mean())
     # the shallow blob with a colour of its own stands out: kept
     disp = _plane()
-    disp[80:92, 60:80] += 6.0
-    rgb[80:92, 60:80] = (40, 60, 170)
-    assert (_segment(rgb, disp).classes[82:90, 62:78] == 2).all()
+    disp[76:92, 50:90] += 4.0
+    rgb[76:92, 50:90] = (40, 60, 170)
+    assert (_segment(rgb, disp, **noise).classes[78:90, 52:88] == 2).all()
