@@ -51,8 +51,9 @@ class OrtRunner:
             has none (a graph not written by edge-export).
         timings_ms: wall time of every :meth:`infer` call.
         provider_settings: the resolved providers and options
-            (``ResolvedProviders.to_dict()``), or None for a session passed in
-            that ``create_session`` did not make.
+            (``ResolvedProviders.to_dict()``) with the session's
+            :class:`edge.runtime.session.SessionMemory` under ``memory``, or
+            None for a session passed in that ``create_session`` did not make.
     """
 
     def __init__(self, model: str | os.PathLike[str] | Any, *,
@@ -75,6 +76,9 @@ class OrtRunner:
         settings = getattr(self.session, "dfm_providers", None)
         self.provider_settings: dict[str, Any] | None = (
             settings.to_dict() if settings is not None else None)
+        memory = getattr(self.session, "dfm_memory", None)
+        if self.provider_settings is not None and memory is not None:
+            self.provider_settings["memory"] = memory.to_dict()
 
     @property
     def providers(self) -> list[str]:

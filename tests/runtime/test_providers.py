@@ -22,6 +22,7 @@ from edge.runtime.providers import (
     build_engine,
     resolve_providers,
 )
+from edge.runtime.session import DEFAULT_MEMORY
 
 GPU_BUILD = [TENSORRT, CUDA, CPU]
 
@@ -118,6 +119,8 @@ def test_real_cpu_session_records_what_it_resolved(tmp_path):
         assert np.array_equal(runner.infer({"rgb": x})["logits"], 2 * x)
         assert runner.provider_settings["providers"][-1] == CPU
         assert runner.provider_settings["requested"]["fp16"] is True
+        assert runner.provider_settings["memory"] == DEFAULT_MEMORY.to_dict()
+        assert runner.provider_settings["memory"]["mem_pattern"] is False
     with pytest.raises(InputError, match="not available"):
         create_session(model, providers=["tensorrt"], engine_cache=tmp_path)
     with pytest.raises(InputError, match="not available"):
