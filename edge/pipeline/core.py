@@ -48,7 +48,7 @@ from edge.pipeline.pipeline_config import (
     PipelineConfig,
     default_intrinsics,
 )
-from edge.pipeline.priority import GEOMETRY_NICE, yield_priority
+from edge.pipeline.priority import yield_priority
 from edge.pipeline.result import PipelineResult, Prepared
 from edge.rig import Rig, load_rig
 from edge.runtime.protocol import Runner
@@ -187,16 +187,13 @@ class Pipeline:
                              f"has none: pass --rig rig.yaml")
 
     def configure_geometry_thread(self) -> int | None:
-        """Set the calling thread's numba thread count for the geometry stage.
+        """Set the calling thread's nice value and numba thread count for the geometry stage.
 
-        Called by the runner in its geometry thread (numba's setting is per
-        thread); returns the count set, or None when numba's default stays.
+        Called by the runner in its geometry thread (both settings are per
+        thread); returns the numba count set, or None when numba's default stays.
         """
-        nice = self.config.geometry_nice
-        if nice is None and self.mode == "model":
-            nice = GEOMETRY_NICE
-        if nice:
-            yield_priority(nice)
+        if self.config.geometry_nice:
+            yield_priority(self.config.geometry_nice)
         n = self.config.geometry_threads
         if n is None and self.mode == "model":
             n = 1

@@ -63,9 +63,10 @@ class PipelineConfig:
             modality kernels are serial (``kernels/modalities_cpu.py``: a
             parallel region stalled on a shared 2-core machine), so the
             setting reaches only numba code that runs in parallel.
-        geometry_nice: the geometry thread's nice value (Linux; 0-19, higher
-            yields more) when the threaded runner overlaps it with inference;
-            None = experimental default, see ``edge.pipeline.core``.
+        geometry_nice: the geometry thread's Linux nice value (0-19; higher
+            yields more of the cores to inference) when the threaded runner
+            overlaps it with inference (:mod:`edge.pipeline.priority`); 0 =
+            as inference.
         probabilities: keep the (K, H, W) class probabilities in results.
     """
 
@@ -78,7 +79,7 @@ class PipelineConfig:
     provider_options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     threads: int | None = None
     geometry_threads: int | None = None
-    geometry_nice: int | None = None
+    geometry_nice: int = 0
     probabilities: bool = True
 
     def __post_init__(self) -> None:
@@ -93,6 +94,6 @@ class PipelineConfig:
             value = getattr(self, name)
             if value is not None and value < 1:
                 raise ConfigError(f"{name}={value} must be >= 1")
-        if self.geometry_nice is not None and not 0 <= self.geometry_nice <= 19:
+        if not 0 <= self.geometry_nice <= 19:
             raise ConfigError(f"geometry_nice={self.geometry_nice} must be a nice value "
                               f"from 0 (as inference) to 19 (yield the most)")

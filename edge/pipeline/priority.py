@@ -20,10 +20,7 @@ import os
 import sys
 import threading
 
-__all__ = ["GEOMETRY_NICE", "thread_nice", "yield_priority"]
-
-#: The geometry thread's nice value in model mode (``geometry_nice=None``).
-GEOMETRY_NICE = 0
+__all__ = ["thread_nice", "yield_priority"]
 
 
 def thread_nice() -> int | None:
