@@ -33,8 +33,7 @@ hardly moves. A setting is ``;``-separated, its keys ``,``-separated:
 ``stereo.StereoConfig`` fields (``downscale=2``, ``sgbm_mode=sgbm``,
 ``block_size=3``, ``row_downscale=2``), ``cv_threads=N``
 (``cv2.setNumThreads`` for that setting; OpenCV's pool is process-wide) and
-``nice=N`` (the pipeline's ``geometry_nice``). The frame latency column is
-the median capture-to-output time.
+``nice=N`` (the pipeline's ``geometry_nice``).
 
 Matching accuracy (``--matching-accuracy``): rendered 320x480 pairs with
 exact disparity (no noise, no holes) are matched with each setting
@@ -380,14 +379,14 @@ def _print_throughput(result: dict[str, Any]) -> None:
           f"post {result['post_cpu_ms']:.1f} ms")
     print(f"  {'setting':28s} {'FPS':>6s} {'ratio':>6s} {'min':>6s} {'median':>6s} "
           f"{'geo CPU ms':>10s} {'CPU-bound':>9s} {'run CPU ms':>10s}   "
-          f"stage p50 ms (disp + geo + inf + post; frame latency)")
+          f"stage p50 ms (disp + geo + inf + post)")
     for r in result["rows"]:
         s = r["stage_p50_ms"]
         print(f"  {r['setting']:28s} {r['pipeline_fps']:6.2f} {r['ratio']:6.3f} "
               f"{r['ratio_min']:6.3f} {r['ratio_median']:6.3f} {r['geometry_cpu_ms']:10.1f} "
               f"{r['cpu_bound_ratio']:9.3f} {r['pipeline_cpu_ms']:10.1f}   "
               f"{s['disparity']:.1f} + {s['geometry']:.1f} + "
-              f"{s['inference']:.1f} + {s['post']:.1f}; {s['total']:.0f}")
+              f"{s['inference']:.1f} + {s['post']:.1f}")
     print("ratio = pipeline / model-only FPS over all rounds (min, median: per round); "
           "target >= 0.9\nCPU-bound = model CPU / (model + geometry + post CPU), serial; "
           "run CPU = process CPU ms per frame in the pipeline rounds")
