@@ -8,10 +8,14 @@ is unsure there, where it gets 255 (ignored by the loss, the metrics and
 the PR curves):
 
 - **holes**: invalid disparity (nothing was measured);
-- **beyond the range**: valid pixels outside the sure range of the
-  anomaly rules (``anomaly_sigmas`` height sigmas above ``detect_height``:
-  the sensor cannot tell an obstacle from its noise there), or farther
-  than ``max_range`` metres when given;
+- **beyond the range**: valid pixels of the road region outside the sure
+  range of the anomaly rules (``anomaly_sigmas`` height sigmas above
+  ``detect_height``: the sensor cannot tell an obstacle on the road from
+  its noise there), or farther than ``max_range`` metres when given. Off
+  the road region the range does not matter: an anomaly is on the road by
+  definition, so there the geometry's background stands at any range (the
+  far backdrop, walls, grass: without it a network never sees far
+  background and paints it as anomaly);
 - **near a threshold**: drivable pixels within ``margin`` sigmas of the
   ground window's edge (``mask_sigma``); background pixels inside the road
   region (between the drivable area and its convex hull: the road's edge,
@@ -107,7 +111,7 @@ def geometry_labels(result: Any, geometry_config: Any, config: LabelConfig | Non
     conf = np.where(departs, _conf(z - gcfg.mask_sigma), conf)
     conf = np.where(background & ~departs, 0.5, conf)
     ignore = ~valid
-    ignore |= valid & ~result.sure & ~anomaly
+    ignore |= valid & ~result.sure & ~anomaly & result.region
     if cfg.max_range is not None:
         ignore |= valid & (geo.depth > cfg.max_range)
     ignore |= drivable & (z > gcfg.mask_sigma - cfg.margin)

@@ -48,6 +48,19 @@ def test_labels_ignore_holes_far_range_and_near_thresholds():
     assert (banded == IGNORE).sum() > (label == IGNORE).sum()
 
 
+def test_beyond_the_sure_range_only_the_road_region_is_ignored():
+    rgb, disp = _frame()
+    disp[10:36, :] = 4.0                      # a far backdrop facing the camera, off the road
+    cfg = GeometryConfig(stereo_sigma=1.0)    # sigma_h = h_c / d m: sure where d >= ~7 px
+    res = segment_geometry(rgb, disp, kernels.transform_disparity(disp), cfg, intrinsics=INTR)
+    label, _ = geometry_labels(res, cfg, LabelConfig(border=0))
+    beyond = (disp > 0) & ~res.sure
+    assert (beyond & res.region).sum() > 200 and (beyond & ~res.region).sum() > 2000
+    assert (label[beyond & res.region & (res.classes != 2)] == IGNORE).all()  # far road: unsure
+    assert (label[10:36, :] == 0).all()       # far background off the road stays background
+    assert (label[110:118, 40:120] == 1).all()
+
+
 def test_no_road_model_is_all_ignore_and_config_is_checked():
     rgb = np.zeros((H, W, 3), np.uint8)
     empty = np.zeros((H, W), np.float32)
