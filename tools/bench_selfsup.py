@@ -2,13 +2,23 @@
 on the two real GMRP frames: tables of IoU.
 
 Synthetic part (ground truth used only to score): rendered stereo sequences
-(the smoke recipe's scenes at 240 x 320); SGBM on every pair; ``edge-label``'s
-geometry labels (255 = ignore) of the training sequence; a tiny DFM-RTFNet
-(the smoke recipe's network) trained on them **without ground truth**, and the
-same network trained on the ground-truth labels of the same frames (same
-inputs, epochs and steps). Scored on held-out sequences: the geometry mode
-itself (every pixel), its labels (labelled pixels only, and their share),
-and both models (every pixel, their inputs from SGBM as well).
+(the smoke recipe's scenes at 240 x 320) recorded as several drives, each its own
+seed (road, textures, anomalies), as a robot records (:func:`write_drives`);
+SGBM on every pair; ``edge-label``'s geometry labels (255 = ignore) of the
+training drives; a tiny DFM-RTFNet (the smoke recipe's network, at ``--input``)
+trained on them **without ground truth**, and the same network trained on the
+ground-truth labels of the same frames (same inputs, epochs and steps). Scored
+on held-out drives: the geometry mode itself (every pixel), its labels
+(labelled pixels only, and their share) and both models (every pixel, their
+inputs from SGBM as well); IoU and the anomaly precision (a model that paints
+what its labels never show as anomaly has a low one).
+
+Defaults (measured, geometry-label model, 48 held-out frames in 4 drives, 24
+epochs): 192 frames in 8 drives of 24 rather than one drive of 192 (one road
+and its few anomalies): drivable IoU 0.887 vs 0.747 at 192 x 256; input
+192 x 256 rather than 128 x 192 (anomalies shrunk to a few pixels): 0.887 /
+0.077 vs 0.805 / 0.054 drivable / anomaly IoU; anomaly class weight 2 instead of
+the recipe's 5: 0.875 / 0.054, kept at 5.
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
@@ -16,13 +26,14 @@ reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 --images ../shared/data/gmrp --save-masks`` with older code).
 
     python tools/bench_selfsup.py               # ~12 min, 2 quiet cores (busy: --threads 1)
-    python tools/bench_selfsup.py --train-frames 48 --epochs 4  # quicker, noisier
+    python tools/bench_selfsup.py --train-frames 48 --drives 4 --epochs 4  # quicker, noisier
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import tempfile
 import time
@@ -33,6 +44,7 @@ import numpy as np
 
 from edge.data.readers import open_dataset
 from edge.data.synthetic import SceneConfig, write_dataset
+from edge.io import write_json_atomic
 from edge.pipeline import Pipeline
 from edge.pipeline.app import SourceSpec, pipeline_config
 from edge.pipeline.labeler import label_source
@@ -78,6 +90,35 @@ class Tally:
         return float(self.tp[k] / max(1.0, self.tp[k] + self.fp[k]))
 
 
+def write_drives(out: Path, scene: SceneConfig, frames: int, drives: int, seed: int) -> Path:
+    """``drives`` recorded drives of ``frames // drives`` frames each, in one edge-synth folder.
+
+    Drive k is ``write_dataset(..., seed + k, sequence=True)`` (its own road, textures and
+    anomalies; frames ``seq_<seed + k>_<index>``), as a robot records several drives; the
+    folders are merged into ``out`` with one ``truth.json`` (the drives' frame entries in
+    order, ``seed`` the first drive's, ``drives`` all seeds). Returns ``out``.
+    """
+    if drives < 1 or frames < drives:
+        raise SystemExit(f"{frames} frames in {drives} drives: need 1 <= drives <= frames")
+    parts = out.with_name(out.name + ".drives")
+    entries: list[dict] = []
+    truth: dict = {}
+    for k in range(drives):
+        drive = parts / str(k)
+        truth_k = json.loads(write_dataset(drive, scene, frames // drives, seed + k,
+                                           sequence=True).read_text(encoding="utf-8"))
+        truth = truth or truth_k
+        entries += truth_k["frames"]
+        for sub in ("rgb", "right", "depth_u16", "label"):
+            (out / sub).mkdir(parents=True, exist_ok=True)
+            for path in (drive / sub).iterdir():
+                path.replace(out / sub / path.name)
+    write_json_atomic(out / "truth.json", {**truth, "frames": entries,
+                                           "drives": list(range(seed, seed + drives))})
+    shutil.rmtree(parts)
+    return out
+
+
 def _with_truth(inputs: Path, truth: Path, out: Path) -> Path:
     """A copy of a labelled folder whose label/ holds the ground truth of the same frames."""
     shutil.copytree(inputs, out)
@@ -86,31 +127,34 @@ def _with_truth(inputs: Path, truth: Path, out: Path) -> Path:
     return out
 
 
-def _train(data: Path, out: Path, epochs: int) -> Path:
+def _train(data: Path, out: Path, args: argparse.Namespace) -> Path:
     from edge.training.engine import train
 
-    overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": epochs,
+    overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": args.epochs,
+                 "input_height": args.input[0], "input_width": args.input[1],
                  "val_fraction": 0.0, "cache_dir": str(out.parent / "cache")}
     result = train(SMOKE_RECIPE.setup, data, out_dir=out, overrides=overrides, device="cpu",
                    progress=False)
     return result.last
 
 
-def _model_iou(checkpoint: Path, data: Path) -> tuple[float, float]:
+def _model_scores(checkpoint: Path, data: Path) -> tuple[float, float, float]:
+    """(drivable IoU, anomaly IoU, anomaly precision), 0..1, every labelled pixel of ``data``."""
     from edge.evaluation import EvalConfig, evaluate
 
     m = evaluate(checkpoint, data, config=EvalConfig(resolution="source", batch=8)).metrics
-    return m["classes"]["drivable"]["iou"] / 100.0, m["classes"]["anomaly"]["iou"] / 100.0
+    c = m["classes"]
+    return (c["drivable"]["iou"] / 100.0, c["anomaly"]["iou"] / 100.0,
+            c["anomaly"]["precision"] / 100.0)
 
 
-def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, float, str]]:
-    # the smoke recipe's scenes at 240 x 320 (the network still sees 128 x 192): at 128 x 192
-    # a 0.12 m baseline resolves 10 cm only up to ~2.5 m (the sure range), short of the
-    # scenes' 1.2-4 m anomalies
+def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, float, float, str]]:
+    # the smoke recipe's scenes at 240 x 320: at 128 x 192 a 0.12 m baseline resolves 10 cm
+    # only up to ~2.5 m (the sure range), short of the scenes' 1.2-4 m anomalies
     scene = SceneConfig.from_dict({**SMOKE_RECIPE.scene, "height": 240, "width": 320})
-    train_dir, test_dir = work / "train", work / "test"
-    write_dataset(train_dir, scene, args.train_frames, args.seed, sequence=True)
-    write_dataset(test_dir, scene, args.test_frames, args.seed + 10_000, sequence=True)
+    train_dir = write_drives(work / "train", scene, args.train_frames, args.drives, args.seed)
+    test_dir = write_drives(work / "test", scene, args.test_frames, args.test_drives,
+                            args.seed + 10_000)
     stereo = pipeline_config(disparity="stereo")
     t0 = time.perf_counter()
     geo = label_source(SourceSpec("path", train_dir), work / "train_geo", config=stereo)
@@ -127,19 +171,21 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
         mode.add(pipe.process_frame(truth[i]).classes, gt)
         labels.add(frames[i].label, gt, frames[i].label != 255)
 
-    rows = [("geometry mode (SGBM), every pixel", mode.iou(1), mode.iou(2), ""),
+    rows = [("geometry mode (SGBM), every pixel", mode.iou(1), mode.iou(2), mode.precision(2),
+             ""),
             ("geometry labels, labelled pixels", labels.iou(1), labels.iou(2),
+             labels.precision(2),
              f"{100 * labels.kept / labels.total:.0f}% labelled (train: "
              f"{100 * geo['labelled']:.0f}%, test: {100 * test_geo['labelled']:.0f}%)")]
     t0 = time.perf_counter()
-    a = _train(work / "train_geo", work / "run_geo", args.epochs)
+    a = _train(work / "train_geo", work / "run_geo", args)
     t_a = time.perf_counter() - t0
     t0 = time.perf_counter()
-    b = _train(gt_train, work / "run_gt", args.epochs)
+    b = _train(gt_train, work / "run_gt", args)
     t_b = time.perf_counter() - t0
-    rows.append(("model trained on geometry labels", *_model_iou(a, test_eval),
+    rows.append(("model trained on geometry labels", *_model_scores(a, test_eval),
                  f"no ground truth; {t_a:.0f} s"))
-    rows.append(("model trained on ground truth", *_model_iou(b, test_eval),
+    rows.append(("model trained on ground truth", *_model_scores(b, test_eval),
                  f"same inputs and budget; {t_b:.0f} s"))
     print(f"(labelling {args.train_frames + args.test_frames} frames: {t_label:.1f} s)")
     return rows
@@ -185,7 +231,12 @@ def real(baseline: Path | None) -> list[tuple[str, str, float, float, str, float
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--train-frames", type=int, default=192)
-    p.add_argument("--test-frames", type=int, default=24)
+    p.add_argument("--drives", type=int, default=8,
+                   help="the training frames are this many drives (sequences of own seeds)")
+    p.add_argument("--test-frames", type=int, default=48)
+    p.add_argument("--test-drives", type=int, default=4)
+    p.add_argument("--input", type=int, nargs=2, default=(192, 256), metavar=("H", "W"),
+                   help="network input size, pixels (the scenes are 240 x 320)")
     p.add_argument("--epochs", type=int, default=24)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch threads (1 on a loaded machine)")
@@ -208,14 +259,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        print(f"\nSelf-supervised on synthetic sequences ({args.train_frames} training, "
-              f"{args.test_frames} held-out frames, 320x240, network 192x128, {args.epochs} "
-              f"epochs, seed "
-              f"{args.seed})\n")
+        print(f"\nSelf-supervised on synthetic sequences ({args.train_frames} training frames "
+              f"in {args.drives} drives, {args.test_frames} held-out in {args.test_drives}, "
+              f"320x240, network {args.input[1]}x{args.input[0]}, {args.epochs} epochs, "
+              f"seed {args.seed})\n")
         rows = synthetic(args, work)
-        print("| labels / model | drivable IoU | anomaly IoU | note |\n|---|---:|---:|---|")
-        for name, d, a, note in rows:
-            print(f"| {name} | {d:.3f} | {a:.3f} | {note} |")
+        print("| labels / model | drivable IoU | anomaly IoU | anomaly precision | note |\n"
+              "|---|---:|---:|---:|---|")
+        for name, d, a, pr, note in rows:
+            print(f"| {name} | {d:.3f} | {a:.3f} | {pr:.3f} | {note} |")
 
 
 if __name__ == "__main__":
