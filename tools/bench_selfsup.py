@@ -53,22 +53,10 @@ from edge.io import write_json_atomic
 from edge.pipeline import Pipeline
 from edge.pipeline.app import SourceSpec, pipeline_config
 from edge.pipeline.labeler import label_source
-from edge.profile.environment import cpu_model
+from edge.profile.environment import cpu_isa, cpu_model, load_average
 from edge.training.smoke import SMOKE_RECIPE
 
 CROP = (0, 690, 180, 1100)
-
-
-def _isa() -> str:
-    try:
-        flags = next((ln.split(":", 1)[1].split() for ln in open("/proc/cpuinfo")
-                      if ln.startswith("flags")), [])
-    except OSError:
-        return "?"
-    for name in ("avx512f", "avx2", "avx", "sse4_2"):
-        if name in flags:
-            return name.upper().replace("_", ".")
-    return "baseline"
 
 
 class Tally:
@@ -252,7 +240,8 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(args.threads)
-    print(f"CPU: {cpu_model()} ({_isa()}), torch threads {torch.get_num_threads()}")
+    print(f"CPU: {cpu_model()} ({' '.join(cpu_isa()) or 'no AVX2'}), torch threads "
+          f"{torch.get_num_threads()}, load average {load_average()}")
     print("\nGeometry mode on the two real GMRP frames (scored on the crop 0:690, 180:1100)\n")
     print("| run | frame | drivable IoU | anomaly IoU | anomaly px labelled / predicted | "
           "anomaly precision |\n|---|---|---:|---:|---:|---:|")
