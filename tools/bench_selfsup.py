@@ -240,8 +240,9 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(args.threads)
+    load = load_average()
     print(f"CPU: {cpu_model()} ({' '.join(cpu_isa()) or 'no AVX2'}), torch threads "
-          f"{torch.get_num_threads()}, load average {load_average()}")
+          f"{torch.get_num_threads()}, load average {'?' if load is None else f'{load:.2f}'}")
     print("\nGeometry mode on the two real GMRP frames (scored on the crop 0:690, 180:1100)\n")
     print("| run | frame | drivable IoU | anomaly IoU | anomaly px labelled / predicted | "
           "anomaly precision |\n|---|---|---:|---:|---:|---:|")
