@@ -30,7 +30,7 @@ reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
 --images ../shared/data/gmrp --save-masks`` with older code).
 
-    python tools/bench_selfsup.py               # ~12 min, 2 quiet cores (busy: --threads 1)
+    python tools/bench_selfsup.py --threads 1   # 12 min on 2 shared cores (load 1-4), 9 min CPU
     python tools/bench_selfsup.py --train-frames 48 --drives 4 --epochs 4  # quicker, noisier
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
 """
