@@ -13,17 +13,18 @@ on held-out drives: the geometry mode itself (every pixel), its labels
 inputs from SGBM as well); IoU and the anomaly precision (a model that paints
 what its labels never show as anomaly has a low one).
 
-Defaults (measured, geometry-label model, 48 held-out frames in 4 drives, 24
-epochs): 192 frames in 8 drives of 24 rather than one drive of 192 (one road
-and its few anomalies): drivable IoU 0.887 vs 0.747 at 192 x 256; input
-192 x 256 rather than 128 x 192 (anomalies shrunk to a few pixels): 0.887 /
-0.077 vs 0.805 / 0.054 drivable / anomaly IoU; anomaly class weight 2 instead of
-the recipe's 5: 0.875 / 0.054, kept at 5. The same network on ground truth at
-192 x 256: 0.929 / 0.363 (at 128 x 192: 0.849 / 0.098). What holds the label-trained
-network back is the labels' 255 beyond the sure range (``edge/geometry/labels.py``,
-``valid & ~sure & ~anomaly``): the backdrop and far grass are never labelled, and the
-network paints them as anomaly (anomaly precision 0.08); those pixels labelled 0 where
-the geometry mode says background (98 % right) gave 0.858 / 0.266, precision 0.29.
+Defaults (measured with the labels before far background was labelled, geometry-label
+model, 48 held-out frames in 4 drives, 24 epochs): 192 frames in 8 drives of 24 rather
+than one drive of 192 (one road and its few anomalies): drivable IoU 0.887 vs 0.747 at
+192 x 256; input 192 x 256 rather than 128 x 192 (anomalies shrunk to a few pixels):
+0.887 / 0.077 vs 0.805 / 0.054 drivable / anomaly IoU (on ground truth 0.929 / 0.363
+vs 0.849 / 0.098); anomaly class weight 2 instead of the recipe's 5: 0.875 / 0.054,
+kept at 5. Then the labels left everything beyond the sure range but anomalies at 255
+and the network painted the never-labelled backdrop as anomaly (precision 0.08);
+labelled background there gave 0.858 / 0.266 (0.889 / 0.296 with 40 epochs, lr decay
+0.94). With that rule (``edge/geometry/labels.py``) and the colour outline: 0.892 /
+0.212 against the labels' 0.966 / 0.736; the network now paints the ignored band of
+the road region (its far end and edges) as anomaly.
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
