@@ -43,7 +43,8 @@ with ``geometry.colour_refine=false``. Measured on SGBM disparities of
 rendered scenes (320 x 240), off -> on: 40 held-out seeds anomaly IoU
 0.540 -> 0.629 (precision 0.79 -> 0.91); 48 frames of two rendered drives
 (the self-supervised bench's scenes) 0.337 -> 0.330 (precision 0.71 ->
-0.85); about 11 ms more per frame.
+0.85); about 9 ms more per frame (27 vs 18 ms), 42 ms on GMRP's 920 x 690
+frames (116 vs 74 ms).
 Tested by ``tests/geometry/test_colour.py`` and, on the two real GMRP
 frames, ``tests/geometry/test_real_frames.py``.
 """
@@ -58,8 +59,9 @@ import numpy as np
 
 __all__ = ["refine_by_colour"]
 
-#: GrabCut iterations (the cut settles in 3-5 on small boxes).
-ITERATIONS = 4
+#: GrabCut iterations: 2 scored as 4 did (within 0.01, rendered scenes and GMRP) at
+#: three quarters of the time (GrabCut costs about 1 us per box pixel at 4).
+ITERATIONS = 2
 
 
 def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, geo: Any,
