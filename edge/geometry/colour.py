@@ -88,13 +88,14 @@ def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, g
     floor = max(cfg.min_area, 1e-9)
     for k in range(1, n):
         x, y, bw, bh = (int(v) for v in stats[k, :4])
-        comp_full = labels == k
-        band = _band(cfg, float(np.median(geo.sigma_d[comp_full])), slope, max(bw, bh))
+        box = (slice(y, y + bh), slice(x, x + bw))
+        sigma = float(np.median(geo.sigma_d[box][labels[box] == k]))
+        band = _band(cfg, sigma, slope, max(bw, bh))
         margin = 3 * band
         x0, y0 = max(0, x - margin), max(0, y - margin)
         x1, y1 = min(w, x + bw + margin), min(h, y + bh + margin)
         window = (slice(y0, y1), slice(x0, x1))
-        comp = comp_full[window]
+        comp = labels[window] == k
         cut = _grabcut(bgr[window], comp, band)
         if (cut & strong[window]).any() and geo.area[window][cut].sum() >= floor:
             out[window] |= cut
