@@ -8,28 +8,20 @@ import pytest
 from edge._kernels import kernels
 from edge.geometry.anomaly import Persistence
 from edge.geometry.segment import GeometryConfig, segment_geometry
-
-H, W = 120, 160
-INTR = kernels.Intrinsics(120.0, 120.0, 79.5, 59.5, 0.12)
-
-
-def _plane() -> np.ndarray:
-    v = np.mgrid[0:H, 0:W][0].astype(np.float32)
-    d = -20.0 + 0.5 * v
-    return np.where(d > 0.5, d, 0).astype(np.float32)
+from tests.helpers.flat_road import INTR, H, W, flat_road
 
 
 def _run(disp: np.ndarray, **cfg) -> np.ndarray:
     """Rules 1-4 on a flat grey image (rule 6, the colour outline, has its own tests)."""
     cfg.setdefault("colour_refine", False)
     rgb = np.full((H, W, 3), 110, np.uint8)
-    res = segment_geometry(rgb, disp, kernels.transform_disparity(_plane()),
+    res = segment_geometry(rgb, disp, kernels.transform_disparity(flat_road()),
                            GeometryConfig(**cfg), intrinsics=INTR)
     return res.classes == 2
 
 
 def test_min_area_is_physical_cm2_from_depth():
-    disp = _plane()
+    disp = flat_road()
     disp[96:100, 78:82] += 6.0       # 4 x 4 px at d ~ 34 px: Z ~ 0.42 m, ~1.9 cm^2
     disp[80:92, 40:60] += 6.0        # 12 x 20 px at d ~ 29 px: Z ~ 0.5 m, ~40 cm^2
     area = [(m * (INTR.focal_baseline / disp[r, c] / INTR.fx) ** 2 * 1e4)
@@ -42,13 +34,13 @@ def test_min_area_is_physical_cm2_from_depth():
 
 
 def test_same_side_hysteresis_and_min_height():
-    disp = _plane()
+    disp = flat_road()
     disp[80:90, 60:80] += 6.0        # an obstacle top
     disp[90:94, 60:80] -= 1.0        # below the road right under it (a mirror, a shadow)
     found = _run(disp, min_area=0.5)
     assert found[80:90, 60:80].all()
     assert not found[90:94, 60:80].any()         # sinking pixels do not join a rising seed
-    low = _plane()
+    low = flat_road()
     low[80:90, 60:80] += 0.6         # 1.6 px... under 3 sigma and under min_height
     assert not _run(low, min_area=0.5).any()
 
@@ -72,7 +64,7 @@ def test_persistence_needs_k_of_n_frames():
 def test_the_pipeline_applies_persistence_on_sequences():
     from edge.pipeline import Pipeline, PipelineConfig
 
-    disp = _plane()
+    disp = flat_road()
     disp[80:92, 40:60] += 6.0
     rgb = np.full((H, W, 3), 110, np.uint8)
     rgb[80:92, 40:60] = (200, 40, 40)          # a red box (rule 6 cuts it out by colour)

@@ -7,15 +7,7 @@ import pytest
 
 from edge._kernels import kernels
 from edge.geometry.segment import GeometryConfig, segment_geometry
-
-H, W = 120, 160
-INTR = kernels.Intrinsics(120.0, 120.0, 79.5, 59.5, 0.12)
-
-
-def _plane() -> np.ndarray:
-    v = np.mgrid[0:H, 0:W][0].astype(np.float32)
-    d = -20.0 + 0.5 * v
-    return np.where(d > 0.5, d, 0).astype(np.float32)
+from tests.helpers.flat_road import INTR, H, W, flat_road
 
 
 def _road_rgb(seed: int = 0) -> np.ndarray:
@@ -25,7 +17,7 @@ def _road_rgb(seed: int = 0) -> np.ndarray:
 
 
 def _segment(rgb: np.ndarray, disp: np.ndarray, **cfg):
-    return segment_geometry(rgb, disp, kernels.transform_disparity(_plane()),
+    return segment_geometry(rgb, disp, kernels.transform_disparity(flat_road()),
                             GeometryConfig(**cfg), intrinsics=INTR)
 
 
@@ -38,7 +30,7 @@ def test_the_outline_follows_the_colour_edge_not_the_fattened_depth():
     truth[70:90, 60:80] = True
     rgb = _road_rgb()
     rgb[truth] = (190, 50, 40)                         # a red box
-    disp = _plane()
+    disp = flat_road()
     # its disparity spread 6 px left of its colour silhouette and 2 px wider (depth bleed
     # and a registration offset), at the height of its top
     disp[70:90, 52:76] = disp[89, 60] + 6.0
@@ -54,7 +46,7 @@ def test_a_blob_colour_does_not_confirm_is_kept_only_when_geometrically_sure():
     rgb = _road_rgb(1)
     noise = {"stereo_sigma": 1.0}                      # sigma_d 1 px: z = the rise in pixels
     for rise, sure in ((4.0, False), (8.0, True)):
-        disp = _plane()
+        disp = flat_road()
         disp[76:92, 50:90] += rise
         raw = _segment(rgb, disp, colour_refine=False, **noise)
         z = raw.geometry.residual[76:92, 50:90] / raw.geometry.sigma_d[76:92, 50:90]
@@ -64,7 +56,7 @@ def test_a_blob_colour_does_not_confirm_is_kept_only_when_geometrically_sure():
         # a median of 4 sigmas: within reach of correlated noise; 8 >= sure_sigmas (5)
         assert found.all() if sure else not found.any(), (rise, found.mean())
     # the shallow blob with a colour of its own stands out: kept
-    disp = _plane()
+    disp = flat_road()
     disp[76:92, 50:90] += 4.0
     rgb[76:92, 50:90] = (40, 60, 170)
     assert (_segment(rgb, disp, **noise).classes[78:90, 52:88] == 2).all()
