@@ -121,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 1.0)")
     p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
                    help="override (repeatable): stereo.<field>, geometry.<field>, dt.<field>, "
-                        "disparity, roll, threads")
+                        "disparity, roll, threads, geometry_threads, geometry_nice")
     p.add_argument("--providers", help="ONNX Runtime providers, comma-separated (cpu,cuda,...)")
     p.add_argument("--threads", type=int, help="ONNX Runtime intra-op threads")
     add_provider_arguments(p)

@@ -74,7 +74,8 @@ def pipeline_config(overrides: Mapping[str, Any] | None = None, *,
 
     Keys: ``stereo.<field>`` (``StereoConfig``), ``geometry.<field>``
     (``GeometryConfig``), ``dt.<field>`` (``kernels.DTOptions``) and the
-    top-level ``disparity``, ``roll``, ``threads``, ``probabilities``.
+    top-level ``disparity``, ``roll``, ``threads``, ``geometry_threads``,
+    ``geometry_nice``, ``probabilities``.
 
     Args:
         overrides: ``--set`` key -> value.
