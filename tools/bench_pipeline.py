@@ -134,14 +134,16 @@ def _variants(text: str | None, default: tuple[str, ...]) -> list[str]:
 
 
 class Setting(NamedTuple):
-    """A ``--compare`` setting: the matcher's config and the geometry thread's nice value."""
+    """A ``--compare`` setting: the matcher's config, the geometry thread's nice value and
+    OpenCV's thread count (None: the process default)."""
 
     stereo: Any
     nice: int
+    cv_threads: int | None
 
 
-def _variant(spec: str) -> tuple[Setting, int | None]:
-    """A ``--compare`` setting -> (Setting, OpenCV threads or None)."""
+def _variant(spec: str) -> Setting:
+    """A ``--compare`` setting string -> :class:`Setting`."""
     from edge.geometry.stereo import StereoConfig
     from edge.overrides import apply_overrides, parse_set_args
 
@@ -149,8 +151,8 @@ def _variant(spec: str) -> tuple[Setting, int | None]:
     cv_threads = values.pop("cv_threads", None)
     nice = values.pop("nice", None)
     stereo = apply_overrides(StereoConfig(), values, source=f"--compare {spec!r}")
-    return Setting(stereo, 0 if nice is None else int(nice)), (
-        None if cv_threads is None else int(cv_threads))
+    return Setting(stereo, 0 if nice is None else int(nice),
+                   None if cv_threads is None else int(cv_threads))
 
 
 def _set_cv_threads(n: int | None, default: int) -> None:
@@ -186,9 +188,9 @@ def _serial_cpu(pipe: Any, feed: Any, frames: list[Any], variants: list[Any],
     def measure() -> None:                           # in a thread set up as the runner's
         pipe.configure_geometry_thread()
         for _ in range(3):                           # round-robin, min: no order effect
-            for spec, stereo, cv_threads in variants:
-                _set_cv_threads(cv_threads, cv_default)
-                pipe.matcher = StereoMatcher(stereo.stereo)
+            for spec, setting in variants:
+                _set_cv_threads(setting.cv_threads, cv_default)
+                pipe.matcher = StereoMatcher(setting.stereo)
                 cpu = _cpu_ms(pipe.geometry_stage, frames, repeats=1)
                 geometry_cpu[spec] = min(cpu, geometry_cpu.get(spec, cpu))
 
@@ -213,7 +215,7 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     for f in frames:
         f.disparity = f.depth = None                 # the pipeline matches the pair
     cv_default = cv2.getNumThreads()
-    variants = [(spec, *_variant(spec)) for spec in _variants(args.compare, ("default",))]
+    variants = [(spec, _variant(spec)) for spec in _variants(args.compare, ("default",))]
 
     feed = pipe.geometry_stage(frames[0]).feed
     model_cpu, post_cpu, geometry_cpu = _serial_cpu(pipe, feed, frames[:4], variants, cv_default)
@@ -225,7 +227,7 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     per_round = max(4, args.frames // args.rounds)
     times: list[float] = []
     rows = {spec: {"ratios": [], "frames": 0, "wall_s": 0.0, "summary": None}
-            for spec, _, _ in variants}
+            for spec, _ in variants}
     model_cpu_s = 0.0
     for _ in range(args.rounds):
         t_round, c0 = time.perf_counter(), time.process_time()
@@ -235,8 +237,8 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
             times.append(time.perf_counter() - t0)
         model_round_fps = per_round / (time.perf_counter() - t_round)
         model_cpu_s += time.process_time() - c0
-        for spec, setting, cv_threads in variants:
-            _set_cv_threads(cv_threads, cv_default)
+        for spec, setting in variants:
+            _set_cv_threads(setting.cv_threads, cv_default)
             pipe.config = dataclasses.replace(pipe.config, geometry_nice=setting.nice)
             pipe.matcher = StereoMatcher(setting.stereo)
             c0 = time.process_time()
@@ -300,10 +302,9 @@ def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
     cv_default = cv2.getNumThreads()
     rows = []
     for spec in _variants(args.compare, DEFAULT_VARIANTS):
-        setting, cv_threads = _variant(spec)
-        stereo = setting.stereo
-        _set_cv_threads(cv_threads, cv_default)
-        matcher = StereoMatcher(stereo)
+        setting = _variant(spec)
+        _set_cv_threads(setting.cv_threads, cv_default)
+        matcher = StereoMatcher(setting.stereo)
         matcher.compute(scenes[0].rgb, scenes[0].right)               # build + warm
         cpu, wall, counts = [], [], {}
         conf = {mode: ConfusionMatrix(3) for mode in pipes}
