@@ -8,7 +8,10 @@ inference + post-processing (pipeline FPS), in alternating rounds so a shared
 machine's drifting load affects both alike. The frames are rendered stereo
 pairs replayed from memory, so the capture costs what a camera driver does
 (nothing) and the demo renderer does not compete for the cores. The target
-is a ratio >= 0.9 when inference dominates.
+is a ratio >= 0.9 when inference dominates. Pipeline FPS is the steady
+state, output to output (a robot's camera streams for hours); the ratio over
+whole runs, which adds the first frame's trip through the stages once per
+round, is printed beside it ("w/ fill").
 
 Soak (``--soak N``): N demo frames (rendered live) at a small size, geometry
 mode (or ``--model``), with the overlay video and stats written to a temporary
@@ -31,9 +34,10 @@ and the CPU-bound estimate ``model CPU / (model + geometry + post CPU)``:
 the ratio a saturated machine allows, which the load of other processes
 hardly moves. A setting is ``;``-separated, its keys ``,``-separated:
 ``stereo.StereoConfig`` fields (``downscale=2``, ``sgbm_mode=sgbm``,
-``block_size=3``, ``row_downscale=2``), ``cv_threads=N``
-(``cv2.setNumThreads`` for that setting; OpenCV's pool is process-wide) and
-``nice=N`` (the pipeline's ``geometry_nice``).
+``block_size=3``, ``row_downscale=2``), ``geometry_threads=N`` (the
+pipeline's ``geometry_threads``: numba's and OpenCV's threads in the geometry
+stage; by default numba 1 beside a CPU model, OpenCV's default) and ``nice=N`` (the pipeline's
+``geometry_nice``).
 
 Matching accuracy (``--matching-accuracy``): rendered 320x480 pairs with
 exact disparity (no noise, no holes) are matched with each setting
@@ -124,7 +128,7 @@ def _export(height: int, width: int, setup: str, depth: int, out: Path) -> Path:
 
 DEFAULT_VARIANTS = ("default", "sgbm_mode=sgbm", "sgbm_mode=hh4", "block_size=3",
                     "downscale=2", "downscale=2,block_size=3", "downscale=2,sgbm_mode=sgbm",
-                    "downscale=2,cv_threads=1", "method=bm")
+                    "downscale=2,geometry_threads=1", "method=bm")
 
 
 def _variants(text: str | None, default: tuple[str, ...]) -> list[str]:
@@ -135,11 +139,19 @@ def _variants(text: str | None, default: tuple[str, ...]) -> list[str]:
 
 class Setting(NamedTuple):
     """A ``--compare`` setting: the matcher's config, the geometry thread's nice value and
-    OpenCV's thread count (None: the process default)."""
+    thread count (None: the pipeline's default)."""
 
     stereo: Any
     nice: int
-    cv_threads: int | None
+    threads: int | None
+
+    def configure(self, pipe: Any) -> None:
+        """Give ``pipe`` this setting's matcher, nice value and geometry threads."""
+        from edge.geometry.stereo import StereoMatcher
+
+        pipe.config = dataclasses.replace(pipe.config, geometry_nice=self.nice,
+                                          geometry_threads=self.threads)
+        pipe.matcher = StereoMatcher(self.stereo)
 
 
 def _variant(spec: str) -> Setting:
@@ -148,17 +160,11 @@ def _variant(spec: str) -> Setting:
     from edge.overrides import apply_overrides, parse_set_args
 
     values = parse_set_args(kv.strip() for kv in spec.split(",") if kv.strip() != "default")
-    cv_threads = values.pop("cv_threads", None)
+    threads = values.pop("geometry_threads", None)
     nice = values.pop("nice", None)
     stereo = apply_overrides(StereoConfig(), values, source=f"--compare {spec!r}")
     return Setting(stereo, 0 if nice is None else int(nice),
-                   None if cv_threads is None else int(cv_threads))
-
-
-def _set_cv_threads(n: int | None, default: int) -> None:
-    import cv2
-
-    cv2.setNumThreads(default if n is None else n)
+                   None if threads is None else int(threads))
 
 
 def _cpu_ms(fn: Any, items: list[Any], repeats: int = 2) -> float:
@@ -174,7 +180,8 @@ def _cpu_ms(fn: Any, items: list[Any], repeats: int = 2) -> float:
 def _serial_cpu(pipe: Any, feed: Any, frames: list[Any], variants: list[Any],
                 cv_default: int) -> tuple[float, float, dict[str, float]]:
     """Serial CPU ms per frame (load-robust): model, post-processing, geometry per setting."""
-    from edge.geometry.stereo import StereoMatcher
+    import cv2
+
     from edge.metadata import logits_of
     from edge.postprocess import class_map, softmax, to_source_resolution
 
@@ -186,18 +193,18 @@ def _serial_cpu(pipe: Any, feed: Any, frames: list[Any], variants: list[Any],
     geometry_cpu: dict[str, float] = {}
 
     def measure() -> None:                           # in a thread set up as the runner's
-        pipe.configure_geometry_thread()
         for _ in range(3):                           # round-robin, min: no order effect
             for spec, setting in variants:
-                _set_cv_threads(setting.cv_threads, cv_default)
-                pipe.matcher = StereoMatcher(setting.stereo)
+                setting.configure(pipe)
+                cv2.setNumThreads(cv_default)
+                pipe.configure_geometry_thread()
                 cpu = _cpu_ms(pipe.geometry_stage, frames, repeats=1)
                 geometry_cpu[spec] = min(cpu, geometry_cpu.get(spec, cpu))
 
     worker = threading.Thread(target=measure)
     worker.start()
     worker.join()
-    _set_cv_threads(None, cv_default)
+    cv2.setNumThreads(cv_default)
     return model_cpu, post_cpu, geometry_cpu
 
 
@@ -205,7 +212,6 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     import cv2
 
     from edge.data.synthetic import SceneConfig, render_sequence
-    from edge.geometry.stereo import StereoMatcher
 
     model = Path(args.model) if args.model else _export(
         320, 480, args.setup, args.depth, Path(args.cache))
@@ -226,8 +232,8 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     run(ReplaySource(frames, 4), pipe, RunOptions(progress=False, drop="none"))   # warm-up
     per_round = max(4, args.frames // args.rounds)
     times: list[float] = []
-    rows = {spec: {"ratios": [], "frames": 0, "wall_s": 0.0, "summary": None}
-            for spec, _ in variants}
+    rows = {spec: {"ratios": [], "frames": 0, "wall_s": 0.0, "steady": 0, "steady_s": 0.0,
+                   "summary": None} for spec, _ in variants}
     model_cpu_s = 0.0
     for _ in range(args.rounds):
         t_round, c0 = time.perf_counter(), time.process_time()
@@ -238,28 +244,31 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
         model_round_fps = per_round / (time.perf_counter() - t_round)
         model_cpu_s += time.process_time() - c0
         for spec, setting in variants:
-            _set_cv_threads(setting.cv_threads, cv_default)
-            pipe.config = dataclasses.replace(pipe.config, geometry_nice=setting.nice)
-            pipe.matcher = StereoMatcher(setting.stereo)
-            c0 = time.process_time()
+            setting.configure(pipe)
+            c0, outputs = time.process_time(), []
             summary = run(ReplaySource(frames, per_round), pipe,
-                          RunOptions(progress=False, drop="none"))
+                          RunOptions(progress=False, drop="none"),
+                          on_result=lambda *_, out=outputs: out.append(time.perf_counter()))
             row = rows[spec]
             row["cpu_s"] = row.get("cpu_s", 0.0) + time.process_time() - c0
-            row["ratios"].append(summary.frames_processed / summary.wall_s / model_round_fps)
+            # steady state: output to output, without the first frame's trip through the stages
+            steady_s = outputs[-1] - outputs[0]
+            row["ratios"].append((len(outputs) - 1) / steady_s / model_round_fps)
+            row["steady"] += len(outputs) - 1
+            row["steady_s"] += steady_s
             row["frames"] += summary.frames_processed
             row["wall_s"] += summary.wall_s
             row["summary"] = summary
-        _set_cv_threads(None, cv_default)
     model_fps = len(times) / sum(times)
     out_rows = []
     for spec, row in rows.items():
         summary = row["summary"]
         stages = {k: summary.latency_ms[k]["p50"] for k in
                   ("disparity", "geometry", "inference", "post", "total")}
-        fps = row["frames"] / row["wall_s"]
+        fps = row["steady"] / row["steady_s"]
         out_rows.append({
             "setting": spec, "pipeline_fps": fps, "ratio": fps / model_fps,
+            "ratio_with_fill": row["frames"] / row["wall_s"] / model_fps,
             "ratio_min": min(row["ratios"]), "ratio_median": statistics.median(row["ratios"]),
             "geometry_cpu_ms": geometry_cpu[spec],
             "cpu_bound_ratio": model_cpu / (model_cpu + geometry_cpu[spec] + post_cpu),
@@ -303,7 +312,7 @@ def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
     rows = []
     for spec in _variants(args.compare, DEFAULT_VARIANTS):
         setting = _variant(spec)
-        _set_cv_threads(setting.cv_threads, cv_default)
+        cv2.setNumThreads(setting.threads or cv_default)
         matcher = StereoMatcher(setting.stereo)
         matcher.compute(scenes[0].rgb, scenes[0].right)               # build + warm
         cpu, wall, counts = [], [], {}
@@ -322,7 +331,7 @@ def matching_accuracy(args: argparse.Namespace) -> dict[str, Any]:
                     result = pipe.process_frame(dataclasses.replace(f, disparity=None,
                                                                     depth=None))
                     conf[mode].update(f.label, result.classes)
-        _set_cv_threads(None, cv_default)
+        cv2.setNumThreads(cv_default)
         row = {"setting": spec, "params": matcher.params,
                "cpu_ms_min": 1e3 * min(cpu), "cpu_ms_median": 1e3 * statistics.median(cpu),
                "wall_ms_min": 1e3 * min(wall), "wall_ms_median": 1e3 * statistics.median(wall),
@@ -373,23 +382,27 @@ def _machine() -> str:
 def _print_throughput(result: dict[str, Any]) -> None:
     print(f"model {result['model']} at {result['size']}, {result['frames']} frames per "
           f"setting in {result['rounds']} alternating rounds, ORT threads "
-          f"{result['threads'] or 'default'}, OpenCV threads {result['cv_threads']}")
+          f"{result['threads'] or 'default'}, OpenCV's default threads {result['cv_threads']} "
+          f"(the geometry stage's unless a setting says)")
     print(f"model only: {result['model_fps']:.2f} FPS, {result['model_ms']:.1f} ms median "
           f"({result['model_ms_min']:.1f} min); CPU per frame: model "
           f"{result['model_cpu_ms']:.1f} ms (in the rounds {result['model_run_cpu_ms']:.1f}), "
           f"post {result['post_cpu_ms']:.1f} ms")
     print(f"  {'setting':28s} {'FPS':>6s} {'ratio':>6s} {'min':>6s} {'median':>6s} "
+          f"{'w/ fill':>7s} "
           f"{'geo CPU ms':>10s} {'CPU-bound':>9s} {'run CPU ms':>10s}   "
           f"stage p50 ms (disp + geo + inf + post)")
     for r in result["rows"]:
         s = r["stage_p50_ms"]
         print(f"  {r['setting']:28s} {r['pipeline_fps']:6.2f} {r['ratio']:6.3f} "
-              f"{r['ratio_min']:6.3f} {r['ratio_median']:6.3f} {r['geometry_cpu_ms']:10.1f} "
+              f"{r['ratio_min']:6.3f} {r['ratio_median']:6.3f} {r['ratio_with_fill']:7.3f} "
+              f"{r['geometry_cpu_ms']:10.1f} "
               f"{r['cpu_bound_ratio']:9.3f} {r['pipeline_cpu_ms']:10.1f}   "
               f"{s['disparity']:.1f} + {s['geometry']:.1f} + "
               f"{s['inference']:.1f} + {s['post']:.1f}")
-    print("ratio = pipeline / model-only FPS over all rounds (min, median: per round); "
-          "target >= 0.9\nCPU-bound = model CPU / (model + geometry + post CPU), serial; "
+    print("ratio = pipeline (steady state) / model-only FPS over all rounds (min, median: "
+          "per round; w/ fill: whole runs); target >= 0.9\n"
+          "CPU-bound = model CPU / (model + geometry + post CPU), serial; "
           "run CPU = process CPU ms per frame in the pipeline rounds")
 
 

@@ -66,6 +66,9 @@ __all__ = [
 
 log = logging.getLogger("edge.pipeline")
 
+# the runners' names for inference on the host's cores (OrtRunner, TorchRunner)
+CPU_PROVIDERS = ("CPUExecutionProvider", "torch-cpu")
+
 
 def _ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1e3
@@ -186,18 +189,32 @@ class Pipeline:
                              f"channel(s)), which needs calibrated intrinsics; {description} "
                              f"has none: pass --rig rig.yaml")
 
-    def configure_geometry_thread(self) -> int | None:
-        """Set the calling thread's nice value and numba thread count for the geometry stage.
+    @property
+    def inference_on_cpu(self) -> bool:
+        """Whether the model (if any) runs on the CPU (ONNX Runtime's CPU provider, torch-cpu)."""
+        return self.runner is not None and self.runner.providers[0] in CPU_PROVIDERS
 
-        Called by the runner in its geometry thread (both settings are per
-        thread); returns the numba count set, or None when numba's default stays.
+    def configure_geometry_thread(self) -> int | None:
+        """Set the geometry stage's nice value and thread counts (numba, OpenCV).
+
+        Called by the runner in its geometry thread. The nice value and
+        numba's count are the calling thread's; OpenCV's count (the stereo
+        matcher's pool) is process-wide, and :func:`edge.pipeline.loop.run`
+        restores it when the run ends.
+
+        Returns:
+            numba's thread count set, or None when the libraries' defaults stay.
         """
         if self.config.geometry_nice:
             yield_priority(self.config.geometry_nice)
         n = self.config.geometry_threads
-        if n is None and self.mode == "model":
-            n = 1
-        if n is None:
+        if n is not None:
+            import cv2
+
+            cv2.setNumThreads(n)
+        elif self.inference_on_cpu:
+            n = 1                                     # numba only (see PipelineConfig)
+        else:
             return None
         import numba
 

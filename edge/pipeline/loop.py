@@ -53,6 +53,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import cv2
+
 from edge.io import json_default, write_json_atomic, write_text_atomic
 from edge.pipeline.capture import capture_loop
 from edge.pipeline.core import Pipeline, PipelineResult
@@ -115,6 +117,8 @@ def run(source: Source, pipeline: Pipeline, options: RunOptions | None = None, *
     """
     opts = options or RunOptions()
     with contextlib.ExitStack() as stack:
+        # the geometry thread may set OpenCV's process-wide thread count
+        stack.callback(cv2.setNumThreads, cv2.getNumThreads())
         if signals is None and handle_signals:
             signals = stack.enter_context(StopSignals())
         if claim is None and opts.out_dir is not None:

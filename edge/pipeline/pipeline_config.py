@@ -56,13 +56,19 @@ class PipelineConfig:
             (``fp16``, ``int8_table``, ``engine_cache``, ``timing_cache``,
             ``device_id``; edge-run's ``--fp16``, ``--engine-cache`` ...).
         threads: ONNX Runtime intra-op threads (None: its default).
-        geometry_threads: numba threads of the geometry stage when the
-            threaded runner overlaps it with inference; None = 1 in model mode
-            (ONNX Runtime already uses every core; measured +2-3 % pipeline
-            FPS on 2 cores) and numba's default in geometry mode. The DT and
-            modality kernels are serial (``kernels/modalities_cpu.py``: a
-            parallel region stalled on a shared 2-core machine), so the
-            setting reaches only numba code that runs in parallel.
+        geometry_threads: threads of the geometry stage when the threaded
+            runner overlaps it with inference: numba's (per thread) and
+            OpenCV's (the stereo matcher's pool; process-wide, restored when
+            the run ends). None = numba 1 while the model runs on the CPU (its
+            threads already fill every core; measured +2-3 % pipeline FPS on 2
+            cores) and OpenCV's default: one OpenCV thread spends 17 ms of CPU
+            per 320x480 SGBM frame against 17-27 ms on two, but the pipeline's
+            FPS measured the same (``tools/bench_pipeline.py --compare
+            "default;geometry_threads=1"``). Geometry mode and GPU providers:
+            the libraries' defaults. The DT and modality kernels are serial
+            (``kernels/modalities_cpu.py``: a parallel region stalled on a
+            shared 2-core machine), so numba's count reaches only numba code
+            that runs in parallel.
         geometry_nice: the geometry thread's Linux nice value (0-19; higher
             yields more of the cores to inference) when the threaded runner
             overlaps it with inference (:mod:`edge.pipeline.priority`); 0 =

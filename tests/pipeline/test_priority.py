@@ -1,14 +1,16 @@
-"""The geometry thread's nice value: set per thread, never lowered, inherited, validated."""
+"""The geometry thread's nice value (set per thread, never lowered, inherited, validated) and
+thread counts (OpenCV's process-wide one restored after the run)."""
 
 from __future__ import annotations
 
 import sys
 import threading
 
+import cv2
 import pytest
 
 from edge.errors import ConfigError
-from edge.pipeline import Pipeline, PipelineConfig
+from edge.pipeline import DemoSource, Pipeline, PipelineConfig, RunOptions, run
 from edge.pipeline.priority import thread_nice, yield_priority
 
 linux = pytest.mark.skipif(not sys.platform.startswith("linux") or thread_nice() > 14,
@@ -49,3 +51,18 @@ def test_the_geometry_thread_takes_the_configured_nice_value():
     assert got["value"][1] == before + 3 and thread_nice() == before
     with pytest.raises(ConfigError, match="geometry_nice=20 must be a nice value from 0"):
         PipelineConfig(geometry_nice=20)
+
+
+def test_geometry_threads_set_opencv_for_the_run_and_restore_it():
+    before = cv2.getNumThreads()
+    want = 1 if before != 1 else 2
+    seen = []
+    pipe = Pipeline(config=PipelineConfig(geometry_threads=want))
+    run(DemoSource(height=48, width=64, frames=3), pipe, RunOptions(progress=False),
+        on_result=lambda *_: seen.append(cv2.getNumThreads()))
+    assert seen == [want] * 3 and cv2.getNumThreads() == before
+    # the default leaves OpenCV's pool alone (the pipeline's FPS measured the same)
+    seen.clear()
+    run(DemoSource(height=48, width=64, frames=2), Pipeline(), RunOptions(progress=False),
+        on_result=lambda *_: seen.append(cv2.getNumThreads()))
+    assert seen == [before] * 2
