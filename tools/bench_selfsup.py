@@ -34,6 +34,7 @@ reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
     python tools/bench_selfsup.py --threads 1   # 12 min on 2 shared cores (load 1-4), 9 min CPU
     python tools/bench_selfsup.py --train-frames 48 --drives 4 --epochs 4  # quicker, noisier
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
+    python tools/bench_selfsup.py --device cuda --epochs 240   # on a GPU machine
 """
 
 from __future__ import annotations
@@ -113,11 +114,15 @@ def write_drives(out: Path, scene: SceneConfig, frames: int, drives: int, seed: 
     return out
 
 
-def _with_truth(inputs: Path, truth: Path, out: Path) -> Path:
-    """A copy of a labelled folder whose label/ holds the ground truth of the same frames."""
+def _with_truth(inputs: Path, truth: Path, out: Path, *, keep_ignore: bool = False) -> Path:
+    """A copy of a labelled folder whose label/ holds the ground truth of the same frames;
+    with ``keep_ignore`` only where the folder's own labels are not 255 (255 elsewhere)."""
     shutil.copytree(inputs, out)
     for path in sorted((out / "label").iterdir()):
-        shutil.copyfile(truth / "label" / path.name, path)
+        gt = cv2.imread(str(truth / "label" / path.name), cv2.IMREAD_UNCHANGED)
+        if keep_ignore:
+            gt[cv2.imread(str(path), cv2.IMREAD_UNCHANGED) == 255] = 255
+        cv2.imwrite(str(path), gt)
     return out
 
 
@@ -127,16 +132,17 @@ def _train(data: Path, out: Path, args: argparse.Namespace) -> Path:
     overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": args.epochs,
                  "input_height": args.input[0], "input_width": args.input[1],
                  "val_fraction": 0.0, "cache_dir": str(out.parent / "cache")}
-    result = train(SMOKE_RECIPE.setup, data, out_dir=out, overrides=overrides, device="cpu",
-                   progress=False)
+    result = train(SMOKE_RECIPE.setup, data, out_dir=out, overrides=overrides,
+                   device=args.device, progress=False)
     return result.last
 
 
-def _model_scores(checkpoint: Path, data: Path) -> tuple[float, float, float]:
+def _model_scores(checkpoint: Path, data: Path, device: str) -> tuple[float, float, float]:
     """(drivable IoU, anomaly IoU, anomaly precision), 0..1, every labelled pixel of ``data``."""
     from edge.evaluation import EvalConfig, evaluate
 
-    m = evaluate(checkpoint, data, config=EvalConfig(resolution="source", batch=8)).metrics
+    config = EvalConfig(resolution="source", batch=8, device=device)
+    m = evaluate(checkpoint, data, config=config).metrics
     c = m["classes"]
     return (c["drivable"]["iou"] / 100.0, c["anomaly"]["iou"] / 100.0,
             c["anomaly"]["precision"] / 100.0)
@@ -156,6 +162,8 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
     t_label = time.perf_counter() - t0
     gt_train = _with_truth(work / "train_geo", train_dir, work / "train_gt")
     test_eval = _with_truth(work / "test_geo", test_dir, work / "test_eval")
+    test_labelled = _with_truth(work / "test_geo", test_dir, work / "test_labelled",
+                                keep_ignore=True)
 
     mode, labels = Tally(), Tally()
     pipe = Pipeline(config=stereo)
@@ -177,9 +185,12 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
     t0 = time.perf_counter()
     b = _train(gt_train, work / "run_gt", args)
     t_b = time.perf_counter() - t0
-    rows.append(("model trained on geometry labels", *_model_scores(a, test_eval),
+    rows.append(("model trained on geometry labels", *_model_scores(a, test_eval, args.device),
                  f"no ground truth; {t_a:.0f} s"))
-    rows.append(("model trained on ground truth", *_model_scores(b, test_eval),
+    rows.append(("the same model, the labels' labelled pixels",
+                 *_model_scores(a, test_labelled, args.device),
+                 "the pixels of the labels' row"))
+    rows.append(("model trained on ground truth", *_model_scores(b, test_eval, args.device),
                  f"same inputs and budget; {t_b:.0f} s"))
     print(f"(labelling {args.train_frames + args.test_frames} frames: {t_label:.1f} s)")
     return rows
@@ -234,6 +245,9 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=24)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch threads (1 on a loaded machine)")
+    p.add_argument("--device", default="cpu",
+                   help="torch device of training and evaluation (cpu, cuda: a budget of "
+                        "hundreds of epochs in minutes)")
     p.add_argument("--work", type=Path, help="keep the data and runs here (default: a temp dir)")
     p.add_argument("--skip-synthetic", action="store_true")
     p.add_argument("--baseline-masks", type=Path, help="masks/ of an earlier edge-run")
@@ -242,7 +256,8 @@ def main() -> None:
 
     torch.set_num_threads(args.threads)
     load = load_average()
-    print(f"CPU: {cpu_model()} ({' '.join(cpu_isa()) or 'no AVX2'}), torch threads "
+    print(f"CPU: {cpu_model()} ({' '.join(cpu_isa()) or 'no AVX2'}), device {args.device}, "
+          f"torch threads "
           f"{torch.get_num_threads()}, load average {'?' if load is None else f'{load:.2f}'}")
     print("\nGeometry mode on the two real GMRP frames (scored on the crop 0:690, 180:1100)\n")
     print("| run | frame | drivable IoU | anomaly IoU | anomaly px labelled / predicted | "

@@ -54,3 +54,22 @@ def test_drives_are_the_sequences_of_their_seeds(tmp_path):
 def test_more_drives_than_frames_is_refused(tmp_path):
     with pytest.raises(SystemExit, match="need 1 <= drives <= frames"):
         _tool().write_drives(tmp_path / "all", SCENE, 2, 3, 0)
+
+
+def test_truth_on_the_labels_pixels_keeps_their_ignore(tmp_path):
+    import cv2
+
+    rng = np.random.default_rng(0)
+    for folder in ("geo", "truth"):
+        (tmp_path / folder / "label").mkdir(parents=True)
+    geo = rng.choice(np.array([0, 1, 2, 255], np.uint8), size=(6, 8))
+    gt = rng.integers(0, 3, size=(6, 8), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "geo" / "label" / "f.png"), geo)
+    cv2.imwrite(str(tmp_path / "truth" / "label" / "f.png"), gt)
+    tool = _tool()
+    every = tool._with_truth(tmp_path / "geo", tmp_path / "truth", tmp_path / "every")
+    same = tool._with_truth(tmp_path / "geo", tmp_path / "truth", tmp_path / "same",
+                            keep_ignore=True)
+    read = lambda d: cv2.imread(str(d / "label" / "f.png"), cv2.IMREAD_UNCHANGED)  # noqa: E731
+    np.testing.assert_array_equal(read(every), gt)
+    np.testing.assert_array_equal(read(same), np.where(geo == 255, 255, gt))
