@@ -90,10 +90,11 @@ class _Capture:
         t0 = time.perf_counter()
         counts = state.capture_counts()
         try:
-            if state.first is not None:        # read ahead by the start-up checks
-                frame, state.first = state.first, None
+            if state.first is not None:        # read and run by the start-up checks
+                frame, result = state.first, state.first_result
+                state.first = state.first_result = None
             else:
-                frame = state.source.read()
+                frame, result = state.source.read(), None
         except Disconnected as exc:
             return self._disconnected(exc)
         except ReadFailure as exc:
@@ -109,7 +110,8 @@ class _Capture:
         timings = {"capture": (time.perf_counter() - t0) * 1e3}
         with state.lock:
             state.summary.frames_read += 1
-        state.put(0, FrameItem(self.seq, frame, t0, timings, self.reasons, counts=counts))
+        state.put(0, FrameItem(self.seq, frame, t0, timings, self.reasons, counts=counts,
+                               result=result))
         self.reasons = []
         self.seq += 1
         return True

@@ -140,7 +140,8 @@ def _run_ready(source: Source, pipeline: Pipeline, opts: RunOptions, ready: Read
                stop_event: threading.Event | None, on_result: Any,
                config: dict[str, Any] | None) -> RunSummary:
     """The run after its start-up checks: outputs, stage threads, the stop sequence."""
-    state = RunState(source, pipeline, opts, first=ready.frame, skipped=ready.skipped)
+    state = RunState(source, pipeline, opts, first=ready.frame, first_result=ready.result,
+                     skipped=ready.skipped)
     out_dir = claim.path if claim is not None else None
     resolved = {"source": source.describe(), "pipeline": pipeline.describe(),
                 "options": {k: (str(v) if isinstance(v, Path) else v)

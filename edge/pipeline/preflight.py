@@ -8,8 +8,9 @@ the source size, the model's inputs and output against what the runtime
 feeds it: an ONNX Runtime error here is the model's fault, InputError); the
 ``--serve`` port is bound. The model's declared inputs, output name and fixed
 sizes were checked against its metadata when it loaded
-(:func:`edge.pipeline.model.check_runner`). The first frame is then the
-run's first frame (:class:`Ready`), so nothing is read twice.
+(:func:`edge.pipeline.model.check_runner`). The first frame and its result
+are then the run's first (:class:`Ready`), so nothing is read or computed
+twice (and a geometry-mode persistence filter counts the frame once).
 
 A failed check raises before the output folder holds anything, so a failed
 start leaves nothing behind.
@@ -26,7 +27,7 @@ from typing import Any
 
 from edge.data.frame import Frame
 from edge.errors import BackendError, InputError
-from edge.pipeline.core import Pipeline
+from edge.pipeline.core import Pipeline, PipelineResult
 from edge.pipeline.options import RunOptions
 from edge.pipeline.sources import CorruptFrame, ReadFailure, Source
 
@@ -41,11 +42,13 @@ class Ready:
 
     Attributes:
         frame: the source's first readable frame (the run's first frame).
+        result: that frame's result (both stages ran on it), the run's first.
         skipped: unusable frames read before it (counted as corrupt).
         server: the started MJPEG server (``--serve``), or None.
     """
 
     frame: Frame | None = None
+    result: PipelineResult | None = None
     skipped: int = 0
     server: Any = None
 
@@ -63,8 +66,9 @@ def _no_frame(source: Source, skipped: int, last: str | None) -> InputError:
 
 
 def first_frame(source: Source, pipeline: Pipeline, options: RunOptions, *,
-                checkpoint: Any = None) -> tuple[Frame, int]:
-    """The source's first frame that both stages accept, and the unusable ones skipped.
+                checkpoint: Any = None) -> tuple[Frame, PipelineResult, int]:
+    """The source's first frame that both stages accept, its result, and the unusable ones
+    skipped.
 
     Args:
         checkpoint: called between reads (a stop signal during start-up raises there).
@@ -107,14 +111,13 @@ def first_frame(source: Source, pipeline: Pipeline, options: RunOptions, *,
                 raise InputError(f"{skipped} unusable frames in a row from "
                                  f"{source.description} and no readable one; last: {last}")
             continue
-        _dry_run(pipeline, prepared, source)
-        return frame, skipped
+        return frame, _dry_run(pipeline, prepared, source), skipped
 
 
-def _dry_run(pipeline: Pipeline, prepared: Any, source: Source) -> None:
+def _dry_run(pipeline: Pipeline, prepared: Any, source: Source) -> PipelineResult:
     """The inference stage on the first frame; ONNX Runtime errors become InputError."""
     try:
-        pipeline.inference_stage(prepared)
+        return pipeline.inference_stage(prepared)
     except InputError:
         raise
     except Exception as exc:
@@ -137,7 +140,8 @@ def preflight(source: Source, pipeline: Pipeline, options: RunOptions, *,
         checkpoint: called between steps (raises on a start-up stop signal).
 
     Returns:
-        :class:`Ready`: the first frame, the skipped count, the started server.
+        :class:`Ready`: the first frame and its result, the skipped count, the
+        started server.
 
     Raises:
         InputError: see :func:`first_frame`; the ``--serve`` port is taken; the
@@ -151,8 +155,8 @@ def preflight(source: Source, pipeline: Pipeline, options: RunOptions, *,
         source.open()
     pipeline.check_source(source.description, provides=source.provides,
                           calibrated=source.calibrated)
-    frame, skipped = first_frame(source, pipeline, options, checkpoint=checkpoint)
-    ready = Ready(frame=frame, skipped=skipped)
+    frame, result, skipped = first_frame(source, pipeline, options, checkpoint=checkpoint)
+    ready = Ready(frame=frame, result=result, skipped=skipped)
     if options.serve is not None:
         from edge.pipeline.mjpeg import MjpegServer
 

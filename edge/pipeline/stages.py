@@ -62,7 +62,8 @@ class FrameItem:
         timings: per stage latencies so far, milliseconds.
         camera_reasons: camera faults since the previous frame (degraded reasons).
         prepared: the geometry stage's output, until the inference stage takes it.
-        result: the inference stage's output.
+        result: the inference stage's output (set at capture for the frame the
+            start-up checks ran through both stages).
         counts: the run's fault counters as this frame saw them (``read_failures``,
             ``reconnects``, ``corrupt_frames``: before it was captured, and
             unusable frames before it in the geometry stage), for its stats line.
@@ -97,10 +98,12 @@ class RunState:
         consecutive_bad: unusable frames in a row (capture and geometry).
         bad_by_stage: unusable frames per stage (``capture``, ``geometry``).
         first: a frame read ahead by the start-up checks, captured first.
+        first_result: its result (the start-up checks ran both stages on it).
     """
 
     def __init__(self, source: Source, pipeline: Pipeline, options: RunOptions, *,
-                 first: Frame | None = None, skipped: int = 0) -> None:
+                 first: Frame | None = None, first_result: PipelineResult | None = None,
+                 skipped: int = 0) -> None:
         self.source, self.pipeline, self.options = source, pipeline, options
         self.dropping = options.drop == "oldest" or (options.drop == "auto" and source.live)
         self.queues: list[queue.Queue[Any]] = [queue.Queue(maxsize=options.queue_size)
@@ -116,7 +119,7 @@ class RunState:
         self.capture_thread: threading.Thread | None = None
         self.last_good = time.monotonic()
         self.consecutive_bad = 0
-        self.first = first
+        self.first, self.first_result = first, first_result
         self.bad_by_stage = {"capture": int(skipped), "geometry": 0}
         self.summary.corrupt_frames = int(skipped)
 
@@ -229,15 +232,19 @@ class RunState:
 
 
 def geometry_work(pipeline: Pipeline, item: FrameItem) -> None:
-    """The geometry stage's work on one frame (:meth:`Pipeline.geometry_stage`)."""
-    item.prepared = pipeline.geometry_stage(item.frame)
-    item.timings.update(item.prepared.timings_ms)
+    """The geometry stage's work on one frame (:meth:`Pipeline.geometry_stage`); none for
+    a frame the start-up checks already ran."""
+    if item.result is None:
+        item.prepared = pipeline.geometry_stage(item.frame)
+        item.timings.update(item.prepared.timings_ms)
 
 
 def inference_work(pipeline: Pipeline, item: FrameItem) -> None:
     """The inference stage's work on one frame (:meth:`Pipeline.inference_stage`)."""
-    assert item.prepared is not None, "the geometry stage runs first"
-    item.result = pipeline.inference_stage(item.prepared, camera_reasons=item.camera_reasons)
+    if item.result is None:
+        assert item.prepared is not None, "the geometry stage runs first"
+        item.result = pipeline.inference_stage(item.prepared,
+                                               camera_reasons=item.camera_reasons)
     item.timings.update(item.result.timings_ms)
     item.prepared = None
 

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from edge.cli.run import main
@@ -94,3 +95,32 @@ def test_sizes_and_folders_given_as_files_are_one_line_errors(args, message, tmp
     rc = main([a.format(tmp=tmp_path) for a in args] + ["--frames", "1", "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 2 and message in err and "Traceback" not in err
+
+
+def test_the_first_frame_is_computed_once_and_its_result_is_the_runs_first():
+    from edge.pipeline import DemoSource, Pipeline, RunOptions, run
+
+    class Counting(Pipeline):
+        def __init__(self):
+            super().__init__()
+            self.stages = {"geometry": [], "inference": 0}
+
+        def geometry_stage(self, frame):
+            self.stages["geometry"].append(frame.name)
+            return super().geometry_stage(frame)
+
+        def inference_stage(self, prepared, **kw):
+            self.stages["inference"] += 1
+            return super().inference_stage(prepared, **kw)
+
+    pipe, results = Counting(), []
+    summary = run(DemoSource(height=48, width=64, frames=3), pipe, RunOptions(progress=False),
+                  on_result=lambda result, frame: results.append((frame.name, result)))
+    names = [f"seq_0000_{i:06d}" for i in range(3)]
+    assert pipe.stages == {"geometry": names, "inference": 3}      # the start-up run included
+    assert [n for n, _ in results] == [r.name for _, r in results] == names
+    assert summary.frames_processed == 3
+    with DemoSource(height=48, width=64, frames=1) as demo:         # the first result as computed
+        first = Pipeline().process_frame(demo.read())
+    np.testing.assert_array_equal(results[0][1].classes, first.classes)
+    assert results[0][1].timings_ms["geometry"] > 0                 # its own stage timings
