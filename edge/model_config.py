@@ -24,6 +24,7 @@ __all__ = [
     "fusion_channels",
     "load_model_config",
     "resolved_second_norm",
+    "setup_overrides",
 ]
 
 SETUP_DIR = Path(__file__).with_name("configs") / "setups"
@@ -253,6 +254,21 @@ def load_model_config(setup_or_config: str | Path | Mapping[str, Any] | ModelCon
     if source:
         cfg = apply_overrides(cfg, data, source=source)
     return apply_overrides(cfg, overrides, source="--set")
+
+
+def setup_overrides(setup: str | Path | Mapping[str, Any] | ModelConfig,
+                    overrides: Mapping[str, Any] | None = None, **fixed: Any) -> dict[str, Any]:
+    """The overrides of one setup among several (a profile, a benchmark): ``overrides``
+    and ``fixed`` (``input_height=...``), less ``depth`` for a FuseNet setup (VGG16 has
+    one depth), so one ``--set depth=50`` applies to every RTFNet setup of the run.
+
+    Raises:
+        ConfigError: ``setup`` is unknown or unreadable.
+    """
+    extra = {**(overrides or {}), **fixed}
+    if load_model_config(setup).family == "fusenet":
+        extra.pop("depth", None)
+    return extra
 
 
 def _is_setup_name(name: str) -> bool:

@@ -106,3 +106,18 @@ def test_second_norm_defaults_come_from_the_modality_table():
                                           else want_mean[0]))
     custom = load_model_config("A", {"second_mean": [1.0], "second_std": [2.0]})
     assert resolved_second_norm(custom) == ((1.0,), (2.0,))
+
+
+def test_one_depth_override_applies_to_every_rtfnet_setup_and_skips_fusenet():
+    from edge.model_config import setup_overrides
+
+    common = {"depth": 50, "width": 16}
+    assert setup_overrides("E", common, input_height=64) == {"depth": 50, "width": 16,
+                                                             "input_height": 64}
+    assert setup_overrides("fusenet", common, input_height=64) == {"width": 16,
+                                                                   "input_height": 64}
+    assert load_model_config("dfm-fusenet", setup_overrides("dfm-fusenet", {"depth": 50})) \
+        .depth == 16
+    assert common == {"depth": 50, "width": 16}                    # the caller's dict untouched
+    with pytest.raises(ConfigError, match="setup"):
+        setup_overrides("Z", common)

@@ -28,7 +28,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from edge._kernels import kernels  # noqa: E402
-from edge.model_config import SETUP_NAMES
+from edge.model_config import SETUP_NAMES, setup_overrides
 from edge.models import build_model  # noqa: E402
 from edge.models.counting import count_forward  # noqa: E402
 from edge.overrides import parse_set_args
@@ -43,12 +43,11 @@ def bench_setups(names: list[str], height: int, width: int, iters: int, warmup: 
     models, inputs = {}, {}
     for name in names:
         setup, _, local = name.partition(":")  # "E:dfm_groups=64;dfm_reduction=8"
-        extra = dict(overrides)
-        extra.update(parse_set_args([kv for kv in local.split(";") if kv]))
-        if "fusenet" in setup:
-            extra.pop("depth", None)
+        extra = setup_overrides(setup, {**overrides,
+                                        **parse_set_args([kv for kv in local.split(";") if kv])},
+                                input_height=height, input_width=width)
         torch.manual_seed(0)
-        m = build_model(setup, input_height=height, input_width=width, **extra).eval()
+        m = build_model(setup, **extra).eval()
         models[name] = m
         c = m.config.second_channels
         inputs[name] = (torch.randn(1, 3, height, width), torch.randn(1, c, height, width))

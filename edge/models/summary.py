@@ -16,7 +16,13 @@ import torch
 from torch import nn
 
 from edge.errors import ConfigError
-from edge.model_config import SETUP_NAMES, ModelConfig, backbone_name, load_model_config
+from edge.model_config import (
+    SETUP_NAMES,
+    ModelConfig,
+    backbone_name,
+    load_model_config,
+    setup_overrides,
+)
 from edge.models.counting import OpCount, count_forward
 
 __all__ = ["PartRow", "SummaryRow", "format_parts", "format_report", "format_summary",
@@ -118,7 +124,8 @@ def summarise(setups: Iterable[str] = SETUP_NAMES, *, height: int = 320, width: 
         raise ConfigError("--iters must be >= 1 and --warmup >= 0")
     if threads:
         torch.set_num_threads(threads)
-    families = {name: load_model_config(name).family for name in names}  # fail before work
+    for name in names:
+        load_model_config(name)                                  # fail before work
     rows = []
     iterator: Iterable[str] = names
     if progress:
@@ -126,11 +133,8 @@ def summarise(setups: Iterable[str] = SETUP_NAMES, *, height: int = 320, width: 
 
         iterator = tqdm(names, desc="setups", unit="setup")
     for name in iterator:
-        extra = dict(overrides or {})
-        extra.update(input_height=height, input_width=width)
-        if families[name] == "fusenet":
-            extra.pop("depth", None)  # VGG16 has one depth
-        model = build_model(name, **extra).eval()
+        model = build_model(name, **setup_overrides(name, overrides, input_height=height,
+                                                    input_width=width)).eval()
         torch.manual_seed(0)
         inputs = seeded_inputs(model.config)
         counts = count_forward(model, inputs)

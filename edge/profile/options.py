@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from edge.errors import ConfigError
-from edge.model_config import ModelConfig, load_model_config
+from edge.model_config import ModelConfig, load_model_config, setup_overrides
 
 __all__ = [
     "BACKENDS",
@@ -145,11 +145,9 @@ def resolve_configs(options: ProfileOptions) -> list[ModelConfig]:
     """Every setup's config at ``height`` x ``width`` with the overrides; each setup once."""
     configs, seen = [], set()
     for name in options.setups:
-        extra = dict(options.overrides)
-        extra.update(input_height=options.height, input_width=options.width)
-        if load_model_config(name).family == "fusenet":
-            extra.pop("depth", None)  # VGG16 has one depth
-        cfg = load_model_config(name, extra)
+        cfg = load_model_config(name, setup_overrides(name, options.overrides,
+                                                      input_height=options.height,
+                                                      input_width=options.width))
         if cfg.setup in seen:
             raise ConfigError(f"--setups names {cfg.setup!r} twice; name each setup once")
         seen.add(cfg.setup)
