@@ -13,28 +13,32 @@ on held-out drives: the geometry mode itself (every pixel), its labels
 inputs from SGBM as well); IoU and the anomaly precision (a model that paints
 what its labels never show as anomaly has a low one).
 
-Defaults (measured with the labels before far background was labelled, geometry-label
-model, 48 held-out frames in 4 drives, 24 epochs): 192 frames in 8 drives of 24 rather
-than one drive of 192 (one road and its few anomalies): drivable IoU 0.887 vs 0.747 at
-192 x 256; input 192 x 256 rather than 128 x 192 (anomalies shrunk to a few pixels):
+Defaults: 1536 training frames in 64 drives of 24, 6 epochs. The lever was the
+number of drives (2026-12-21, model on geometry labels / on ground truth, anomaly IoU
+every pixel): 192 frames in 8 drives for 24 epochs (4608 frame visits) 0.290 / 0.255,
+for 96 epochs 0.298 / 0.294 (the learning rate has decayed to nothing by epoch 40 and
+the training loss sits at 0.035: the network had learnt its 8 drives); at 9216 visits
+768 frames in 32 drives for 12 epochs 0.481 / 0.517, 1536 in 64 for 6 epochs 0.502 /
+0.664. Earlier
+(8 drives, the helper's runs): one drive of 192 frames instead of 8: drivable IoU 0.747
+vs 0.887; input 192 x 256 rather than 128 x 192 (anomalies shrunk to a few pixels):
 0.887 / 0.077 vs 0.805 / 0.054 drivable / anomaly IoU (on ground truth 0.929 / 0.363
 vs 0.849 / 0.098); anomaly class weight 2 instead of the recipe's 5: 0.875 / 0.054,
-kept at 5. Then the labels left everything beyond the sure range but anomalies at 255
-and the network painted the never-labelled backdrop as anomaly (precision 0.08);
-labelled background there gave 0.858 / 0.266 (0.889 / 0.296 with 40 epochs, lr decay
-0.94). With that rule (``edge/geometry/labels.py``) and the colour outline: 0.892 /
-0.212 against the labels' 0.966 / 0.736; the network now paints the ignored band of
-the road region (its far end and edges) as anomaly.
+kept at 5. The labels' rule for far background (``edge/geometry/labels.py``) came from
+this bench: with everything beyond the sure range but anomalies at 255 the network
+painted the never-labelled backdrop as anomaly (precision 0.08). Subtracting log 5
+from the anomaly logit at test time (undoing the class weight's bias) moved the
+8-drive model's anomaly IoU by 0.02 at most: not a lever.
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
 --images ../shared/data/gmrp --save-masks`` with older code).
 
-    python tools/bench_selfsup.py --threads 1   # 12 min on 2 shared cores (load 1-4), 9 min CPU
-    python tools/bench_selfsup.py --train-frames 48 --drives 4 --epochs 4  # quicker, noisier
+    python tools/bench_selfsup.py                # 15 min on 2 cores, ~4 GB in the temp dir
+    python tools/bench_selfsup.py --train-frames 192 --drives 8 --epochs 24  # 8 min, weaker
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
-    python tools/bench_selfsup.py --device cuda --epochs 240   # on a GPU machine
+    python tools/bench_selfsup.py --device cuda --train-frames 6144 --drives 256  # a GPU
 """
 
 from __future__ import annotations
@@ -235,14 +239,14 @@ def real(baseline: Path | None) -> list[tuple[str, str, float, float, str, float
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--train-frames", type=int, default=192)
-    p.add_argument("--drives", type=int, default=8,
+    p.add_argument("--train-frames", type=int, default=1536)
+    p.add_argument("--drives", type=int, default=64,
                    help="the training frames are this many drives (sequences of own seeds)")
     p.add_argument("--test-frames", type=int, default=48)
     p.add_argument("--test-drives", type=int, default=4)
     p.add_argument("--input", type=int, nargs=2, default=(192, 256), metavar=("H", "W"),
                    help="network input size, pixels (the scenes are 240 x 320)")
-    p.add_argument("--epochs", type=int, default=24)
+    p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch threads (1 on a loaded machine)")
     p.add_argument("--device", default="cpu",
