@@ -36,8 +36,8 @@ hardly moves. A setting is ``;``-separated, its keys ``,``-separated:
 ``stereo.StereoConfig`` fields (``downscale=2``, ``sgbm_mode=sgbm``,
 ``block_size=3``, ``row_downscale=2``), ``geometry_threads=N`` (the
 pipeline's ``geometry_threads``: numba's and OpenCV's threads in the geometry
-stage; by default numba 1 beside a CPU model, OpenCV's default) and ``nice=N`` (the pipeline's
-``geometry_nice``).
+stage; by default numba 1 beside a CPU model, OpenCV's default) and
+``nice=N`` (the pipeline's ``geometry_nice``).
 
 Matching accuracy (``--matching-accuracy``): rendered 320x480 pairs with
 exact disparity (no noise, no holes) are matched with each setting
