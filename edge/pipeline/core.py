@@ -52,6 +52,7 @@ from edge.pipeline.priority import yield_priority
 from edge.pipeline.result import PipelineResult, Prepared
 from edge.rig import Rig, load_rig
 from edge.runtime.protocol import Runner
+from edge.runtime.providers import CPU as ORT_CPU
 
 __all__ = [
     "DISPARITY_SOURCES",
@@ -67,7 +68,7 @@ __all__ = [
 log = logging.getLogger("edge.pipeline")
 
 # the runners' names for inference on the host's cores (OrtRunner, TorchRunner)
-CPU_PROVIDERS = ("CPUExecutionProvider", "torch-cpu")
+CPU_PROVIDERS = (ORT_CPU, "torch-cpu")
 
 
 def _ms(t0: float) -> float:
