@@ -21,7 +21,11 @@ crop that cuts up to ``crop`` of the height / width from each side and is
 resized back (RGB bilinear; second modality and labels nearest, so values
 and class ids are never blended), and a horizontal flip with p = 0.5. It is
 drawn from a generator seeded by (seed, epoch, index): reproducible with
-any number of workers.
+any number of workers. Several dataset folders (``edge-train --data A --data
+B``) train as one :class:`ConcatSamples` of one :class:`SegmentationDataset`
+per folder: each folder keeps its own cache key, so a run on drives A and B
+reuses the inputs a run on A alone computed, and each folder draws its own
+augmentation stream.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from typing import Any
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import ConcatDataset, Dataset
 
 from edge.data.frame import Frame
 from edge.errors import InputError
@@ -47,6 +51,7 @@ from kernels.cache import content_key
 __all__ = [
     "CACHE_VERSION",
     "Augment",
+    "ConcatSamples",
     "SegmentationDataset",
     "dataset_key",
 ]
@@ -153,7 +158,9 @@ class SegmentationDataset(Dataset):
         roll: fixed-rig roll, radians (None = fitted per frame).
         cache_dir: folder for cached inputs (None = compute on the fly).
         augment: training augmentation, or None.
-        seed: seeds the augmentation (with the epoch and index).
+        seed: seeds the augmentation (with the epoch, index and stream).
+        stream: the folder's place among several training folders, so frame
+            ``i`` of two folders draws different crops and flips.
 
     ``dataset[i]`` is ``(rgb, second, label)``: (3, h, w) and (c, h, w)
     float32 tensors, normalised, and an (h, w) int64 tensor of class ids
@@ -163,7 +170,7 @@ class SegmentationDataset(Dataset):
     def __init__(self, frames: Sequence[Frame], meta: ModelMetadata, *,
                  indices: Sequence[int] | None = None, options: Any = None,
                  roll: float | None = None, cache_dir: str | os.PathLike[str] | None = None,
-                 augment: Augment | None = None, seed: int = 0) -> None:
+                 augment: Augment | None = None, seed: int = 0, stream: int = 0) -> None:
         from edge._kernels import kernels
 
         self.frames = frames
@@ -174,6 +181,7 @@ class SegmentationDataset(Dataset):
         self.height, self.width = meta.input_height, meta.input_width
         self.augment = augment if augment is not None and augment.active else None
         self.seed = int(seed)
+        self.stream = int(stream)
         self.epoch = 0
         self.cache_dir: Path | None = None
         if cache_dir is not None:
@@ -223,8 +231,34 @@ class SegmentationDataset(Dataset):
         i = self.indices[k]
         rgb, second, label = self.sample(i)
         if self.augment is not None:
-            rng = np.random.default_rng([self.seed, self.epoch, i])
+            rng = np.random.default_rng([self.seed, self.epoch, i, self.stream])
             rgb, second, label = self.augment(rgb, second, label, rng)
         return (torch.from_numpy(np.ascontiguousarray(rgb, dtype=np.float32)),
                 torch.from_numpy(np.ascontiguousarray(second, dtype=np.float32)),
                 torch.from_numpy(label.astype(np.int64)))
+
+
+class ConcatSamples(ConcatDataset):
+    """The samples of one or more :class:`SegmentationDataset` parts (one per dataset
+    folder) as one dataset, in part order.
+
+    Attributes:
+        parts: the parts; meta: the first part's metadata (all parts share one model).
+    """
+
+    def __init__(self, parts: Sequence[SegmentationDataset]) -> None:
+        if not parts:
+            raise ValueError("ConcatSamples needs at least one part")
+        super().__init__(parts)
+        self.parts = list(parts)
+        self.meta = self.parts[0].meta
+
+    def set_epoch(self, epoch: int) -> None:
+        """Select the augmentation draws of an epoch in every part."""
+        for part in self.parts:
+            part.set_epoch(epoch)
+
+    @property
+    def cache_dirs(self) -> list[Path]:
+        """The parts' cache folders (one per dataset folder and key), in order."""
+        return list(dict.fromkeys(p.cache_dir for p in self.parts if p.cache_dir is not None))

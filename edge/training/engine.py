@@ -18,7 +18,8 @@ the validation frames; counts are summed across processes), then on rank
 (``edge.models.save_checkpoint`` with optimizer and scheduler state for
 ``--resume``) and one record in ``log.jsonl``.
 
-Run folder: ``config.yaml`` (resolved model and train configs, data,
+Run folder: ``config.yaml`` (resolved model and train configs, data: the
+training folders as a list with their frame counts, the cache folders,
 initialisation, world size; written atomically at the start),
 ``log.jsonl`` (one JSON object per line: ``{"event": "epoch", ...}`` and,
 with ``log_every``, ``{"event": "step", ...}``; an append-only log whose
@@ -41,7 +42,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -118,7 +119,8 @@ class TrainResult:
 
 
 def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None,
-          data: str | os.PathLike[str], *, out_dir: str | os.PathLike[str],
+          data: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], *,
+          out_dir: str | os.PathLike[str],
           val_data: str | os.PathLike[str] | None = None, layout: str = "auto",
           overrides: Mapping[str, Any] | None = None,
           resume: str | os.PathLike[str] | None = None,
@@ -129,11 +131,13 @@ def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None
 
     Args:
         setup: setup name / YAML / config dict / ModelConfig; None with ``resume``.
-        data: training dataset folder (GMRP, synthetic or KITTI road layout).
+        data: training dataset folder (GMRP, synthetic or KITTI road layout), or
+            several (drives recorded and labelled one by one): they train as
+            one set, each split and cached on its own.
         out_dir: the run folder (created).
-        val_data: validation folder; without it ``val_fraction`` / ``val_list``
-            split ``data``.
-        layout: reader layout of both folders (``auto`` detects).
+        val_data: validation folder; without it ``val_fraction`` splits each
+            training folder (``val_list`` / ``train_list``: one folder only).
+        layout: reader layout of all folders (``auto`` detects each).
         overrides: ``--set`` keys of ModelConfig and TrainConfig.
         resume: a ``last.pt`` / ``best.pt`` of an earlier run: weights,
             optimiser, scheduler and epoch continue (``epochs`` is the total).
@@ -157,18 +161,34 @@ def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None
     if cfg.class_weights and len(cfg.class_weights) != model_cfg.num_classes:
         raise ConfigError(f"class_weights: {len(cfg.class_weights)} weight(s) for "
                           f"{model_cfg.num_classes} classes; give one per class")
-    frames = open_dataset(data, layout)            # fail fast on bad data, before any work
+    folders = _training_folders(data)
+    frames = [open_dataset(d, layout) for d in folders]   # fail fast on bad data
     val_frames = open_dataset(val_data, layout) if val_data is not None else None
     dev = select_device(device)
     ctx = DistContext.from_env(dev.type)
     try:
-        return _train(model_cfg, cfg, ctx, data=data, frames=frames, val_data=val_data,
+        return _train(model_cfg, cfg, ctx, data=folders, frames=frames, val_data=val_data,
                       val_frames=val_frames,
                       out_dir=Path(out_dir), resume=resume, resume_ckpt=resume_ckpt,
                       backbone_weights=backbone_weights, init_checkpoint=init_checkpoint,
                       device=dev, progress=progress)
     finally:
         ctx.close()
+
+
+def _training_folders(data: Any) -> list[str]:
+    """``data`` as a list of folder names; InputError when empty or a folder repeats."""
+    folders = [str(data)] if isinstance(data, (str, os.PathLike)) else [str(d) for d in data]
+    if not folders:
+        raise InputError("no training data; name a dataset folder with --data DIR")
+    seen: dict[Path, str] = {}
+    for d in folders:
+        key = Path(d).resolve()
+        if key in seen:
+            raise InputError(f"--data names {d} twice (also as {seen[key]}); give each "
+                             f"folder once")
+        seen[key] = d
+    return folders
 
 
 def _resolve_configs(setup: Any, overrides: Mapping[str, Any] | None,
@@ -273,10 +293,11 @@ def _resolved_config(model_cfg: ModelConfig, run: _Run, *, data: Any, val_data: 
     train_ds, val_ds = run.data.train, run.data.val
     return {
         "model": config_to_dict(model_cfg), "train": config_to_dict(run.cfg),
-        "data": {"train": str(data), "val": str(val_data) if val_data else None,
+        "data": {"train": list(data), "val": str(val_data) if val_data else None,
                  "layout": run.data.layout, "train_frames": len(train_ds),
+                 "folder_frames": [len(p) for p in train_ds.parts],
                  "val_frames": len(val_ds) if val_ds else 0,
-                 "cache": str(train_ds.cache_dir) if train_ds.cache_dir else None},
+                 "cache": [str(d) for d in train_ds.cache_dirs] or None},
         "dt_options": dataclasses.asdict(run.data.options),
         "device": str(run.device), "world_size": run.ctx.world_size,
         "global_batch": run.cfg.batch_size * run.ctx.world_size, "init": init,
@@ -301,7 +322,8 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
         if cfg.class_weights else None
     run = _Run(model=model, net=net, optimizer=optimizer, scheduler=scheduler, weights=weights,
                data=loaded, folder=RunFolder(out_dir, ctx.main), cfg=cfg, ctx=ctx,
-               device=device, progress=progress, val_name=str(val_data or data))
+               device=device, progress=progress,
+               val_name=str(val_data) if val_data else ", ".join(data))
     if resume_ckpt is not None:
         _resume_state(run, resume_ckpt)
     run.history = run.folder.history(run.start_epoch if resume_ckpt is not None else None)

@@ -54,9 +54,11 @@ class TrainConfig:
         freeze_bn: keep BatchNorm layers in eval mode (running statistics
             frozen) while training: small batches, fine-tuning, DDP tests.
         val_fraction: with no validation set, hold out this fraction of the
-            training folder (seeded by ``seed``); 0 = no validation.
+            training folder (each folder, with several; seeded by ``seed``);
+            0 = no validation.
         train_list, val_list: files listing frame names (one per line) that
-            select the training / validation frames (the paper's split files).
+            select the training / validation frames (the paper's split files;
+            one training folder only).
         val_every: validate every N epochs (and always after the last).
         cache: cache the network inputs of every frame on disk (.npz).
         cache_dir: cache folder (default ``$DFM_EDGE_CACHE/datasets``, with

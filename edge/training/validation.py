@@ -14,13 +14,13 @@ import torch
 from torch import nn
 
 from edge.metrics import SegmentationMetrics
-from edge.training.dataset import SegmentationDataset
+from edge.training.dataset import ConcatSamples, SegmentationDataset
 from edge.training.distributed import DistContext
 
 __all__ = ["validate"]
 
 
-def validate(model: nn.Module, dataset: SegmentationDataset, *, batch_size: int,
+def validate(model: nn.Module, dataset: SegmentationDataset | ConcatSamples, *, batch_size: int,
              device: torch.device, ctx: DistContext | None = None, bins: int = 1000,
              dataset_name: str = "val") -> dict[str, Any]:
     """The benchmark metrics of ``model`` on ``dataset`` (BRIEF §9 dict, percent).

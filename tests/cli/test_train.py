@@ -6,6 +6,7 @@ import json
 
 import pytest
 import torch
+import yaml
 
 from edge.cli.train import main
 from edge.models import build_model, read_checkpoint
@@ -43,6 +44,33 @@ def test_tiny_run_with_a_held_out_fraction(data, tmp_path, capsys):
     assert main(["--resume", str(out / "best.pt"), "--data", str(data), "--set",
                  "second_modality=normal", "--set", "second_channels=3"]) == 2
     assert "cannot resume" in _error_line(capsys)
+
+
+def test_several_data_folders_train_as_one_set(data, tmp_path, capsys):
+    second = write_tiny_dataset(tmp_path / "drive2", 4, 32)
+    out = tmp_path / "run"
+    code = main(["--setup", "E", "--data", str(data), "--data", str(second), "--out",
+                 str(out), "--epochs", "1", "--batch-size", "3", "--device", "cpu",
+                 *TINY_SETS, "--set", "val_fraction=0.1", "--set",
+                 f"cache_dir={tmp_path / 'c'}", "--json"])
+    assert code == 0
+    assert json.loads(capsys.readouterr().out)["val"]["miou"] is not None
+    resolved = yaml.safe_load((out / "config.yaml").read_text())["data"]
+    assert resolved["val_frames"] == 2                    # one held out of each (of 8: 1)
+    assert resolved["train"] == [str(data), str(second)]
+    assert resolved["folder_frames"] == [3, 3] and resolved["train_frames"] == 6
+    assert len(resolved["cache"]) == 2 and resolved["layout"] == "synthetic"
+    records = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert records[0]["steps"] == 2                       # 6 frames / batch 3
+    # a folder named twice, and name lists with several folders
+    assert main(["--setup", "E", "--data", str(data), "--data", str(data) + "/", "--out",
+                 str(tmp_path / "r")]) == 2
+    assert "twice" in _error_line(capsys)
+    lst = tmp_path / "val.txt"
+    lst.write_text("000000\n")
+    assert main(["--setup", "E", "--data", str(data), "--data", str(second), "--out",
+                 str(tmp_path / "r"), *TINY_SETS, "--set", f"val_list={lst}"]) == 2
+    assert "several --data folders" in _error_line(capsys)
 
 
 def test_missing_data_dir(tmp_path, capsys):

@@ -11,7 +11,7 @@ from edge.data.readers import open_dataset
 from edge.model_config import load_model_config
 from edge.models import model_metadata
 from edge.preprocess import frame_inputs
-from edge.training.dataset import Augment, SegmentationDataset
+from edge.training.dataset import Augment, ConcatSamples, SegmentationDataset
 from tests.helpers.training_data import TINY_TRAIN_MODEL, write_tiny_dataset
 
 
@@ -74,3 +74,27 @@ def test_flip_mirrors_all_three_and_crop_keeps_values(frames, meta):
     crops.set_epoch(3)
     np.testing.assert_array_equal(crops[0][2].numpy(), lab)     # seeded by (seed, epoch, i)
 
+
+
+def test_several_folders_concatenate_in_order_with_their_own_draws(frames, meta, tmp_path):
+    other = open_dataset(write_tiny_dataset(tmp_path / "b", 3, 8))
+    a = SegmentationDataset(frames, meta, indices=[0, 2], cache_dir=tmp_path / "c")
+    b = SegmentationDataset(other, meta, cache_dir=tmp_path / "c")
+    both = ConcatSamples([a, b])
+    assert len(both) == 5 and both.meta is meta
+    assert both.cache_dirs == [a.cache_dir, b.cache_dir] and a.cache_dir != b.cache_dir
+    for k, (part, j) in enumerate([(a, 0), (a, 1), (b, 0), (b, 1), (b, 2)]):
+        for x, y in zip(both[k], part[j]):
+            np.testing.assert_array_equal(x.numpy(), y.numpy())
+    # the same frame in two streams: different crops, each reproducible
+    crop = Augment(crop=0.2, flip=False)
+    streams = ConcatSamples([SegmentationDataset(frames, meta, augment=crop, stream=s)
+                             for s in (0, 1)])
+    draws = []
+    for epoch in (1, 2):
+        streams.set_epoch(epoch)
+        assert [p.epoch for p in streams.parts] == [epoch, epoch]
+        draws.append((streams[0][0].numpy(), streams[len(frames)][0].numpy()))
+    assert any(not np.array_equal(first, second) for first, second in draws)
+    streams.set_epoch(1)
+    np.testing.assert_array_equal(streams[len(frames)][0].numpy(), draws[0][1])
