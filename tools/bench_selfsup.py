@@ -4,9 +4,10 @@ on the two real GMRP frames: tables of IoU.
 Synthetic part (ground truth used only to score): rendered stereo sequences
 (the smoke recipe's scenes at 240 x 320) recorded as several drives, each its own
 seed (road, textures, anomalies), as a robot records (:func:`write_drives`);
-SGBM on every pair; ``edge-label``'s geometry labels (255 = ignore) of the
-training drives; a tiny DFM-RTFNet (the smoke recipe's network, at ``--input``)
-trained on them **without ground truth**, and the same network trained on the
+SGBM on every pair; ``edge-label``'s geometry labels (255 = ignore) of each
+training drive into its own folder; a tiny DFM-RTFNet (the smoke recipe's network, at
+``--input``) trained on all those folders (``edge-train --data`` once per drive: the
+README's recipe) **without ground truth**, and the same network trained on the
 ground-truth labels of the same frames (same inputs, epochs and steps). Scored
 on held-out drives: the geometry mode itself (every pixel), its labels
 (labelled pixels only, and their share) and both models (every pixel, their
@@ -19,7 +20,8 @@ every pixel): 192 frames in 8 drives for 24 epochs (4608 frame visits) 0.290 / 0
 for 96 epochs 0.298 / 0.294 (the learning rate has decayed to nothing by epoch 40 and
 the training loss sits at 0.035: the network had learnt its 8 drives); at 9216 visits
 768 frames in 32 drives for 12 epochs 0.481 / 0.517, 1536 in 64 for 6 epochs 0.502 /
-0.664. Earlier
+0.664 with the drives merged into one folder, 0.450 / 0.700 with one folder per drive
+(another frame order and other augmentation draws: the label model's spread). Earlier
 (8 drives, the helper's runs): one drive of 192 frames instead of 8: drivable IoU 0.747
 vs 0.887; input 192 x 256 rather than 128 x 192 (anomalies shrunk to a few pixels):
 0.887 / 0.077 vs 0.805 / 0.054 drivable / anomaly IoU (on ground truth 0.929 / 0.363
@@ -28,14 +30,30 @@ kept at 5. The labels' rule for far background (``edge/geometry/labels.py``) cam
 this bench: with everything beyond the sure range but anomalies at 255 the network
 painted the never-labelled backdrop as anomaly (precision 0.08). Subtracting log 5
 from the anomaly logit at test time (undoing the class weight's bias) moved the
-8-drive model's anomaly IoU by 0.02 at most: not a lever.
+8-drive model's anomaly IoU by 0.02 at most; on the 64-drive model at 256 x 320 below
+it gave 0.517 / 0.690 from 0.443 / 0.661 and cost the ground-truth model 0.03: an
+operating point on the PR curve, not a fix.
+
+The same 64 drives, both models retrained (2026-12-21; every pixel / the labels' pixels):
+``--input 256 320`` (the scenes' width; 256 rows, the next multiple of 32 above 240):
+model on geometry labels 0.443 / 0.661, on ground truth 0.784 / 0.847 (from 0.664): the
+resolution helps the model on ground truth, not the one on labels; adding ``--set
+class_weights=[1,1,1]`` (the recipe's anomaly weight 5 dropped): 0.480 / 0.671, anomaly
+precision 0.62 / 0.91. Where the geometry-label model errs (256 x 320, weight 5, scratch
+script over ``--work``): it recalls 96 % of the anomaly pixels its labels mark and 23 %
+of those they call road or background (the ground-truth model 83 %), and clears 78 % of
+the labels' false anomaly pixels; but it paints 64 k false anomaly pixels where the
+labels have 4.7 k, three quarters of them on pixels the labels leave at 255 (far road,
+the halo around each anomaly), where it never had a label. Its recall on the labels'
+pixels (0.72 at weight 1) stays under theirs (0.78): it learns their systematic misses,
+the low bases and flat anomalies the geometry cannot tell from the road.
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
 --images ../shared/data/gmrp --save-masks`` with older code).
 
-    python tools/bench_selfsup.py                # 15 min on 2 cores, ~4 GB in the temp dir
+    python tools/bench_selfsup.py                # 16 min on 2 cores, ~4 GB in the temp dir
     python tools/bench_selfsup.py --train-frames 192 --drives 8 --epochs 24  # 8 min, weaker
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
     python tools/bench_selfsup.py --device cuda --train-frames 6144 --drives 256  # a GPU
@@ -44,7 +62,6 @@ reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import tempfile
 import time
@@ -55,7 +72,7 @@ import numpy as np
 
 from edge.data.readers import open_dataset
 from edge.data.synthetic import SceneConfig, write_dataset
-from edge.io import write_json_atomic
+from edge.overrides import parse_set_args
 from edge.pipeline import Pipeline
 from edge.pipeline.app import SourceSpec, pipeline_config
 from edge.pipeline.labeler import label_source
@@ -89,33 +106,35 @@ class Tally:
         return float(self.tp[k] / max(1.0, self.tp[k] + self.fp[k]))
 
 
-def write_drives(out: Path, scene: SceneConfig, frames: int, drives: int, seed: int) -> Path:
-    """``drives`` recorded drives of ``frames // drives`` frames each, in one edge-synth folder.
+def write_drives(out: Path, scene: SceneConfig, frames: int, drives: int, seed: int
+                 ) -> list[Path]:
+    """``drives`` recorded drives of ``frames // drives`` frames each, one folder per drive.
 
-    Drive k is ``write_dataset(..., seed + k, sequence=True)`` (its own road, textures and
-    anomalies; frames ``seq_<seed + k>_<index>``), as a robot records several drives; the
-    folders are merged into ``out`` with one ``truth.json`` (the drives' frame entries in
-    order, ``seed`` the first drive's, ``drives`` all seeds). Returns ``out``.
+    Drive k is ``write_dataset(out / f"drive{k:03d}", ..., seed + k, sequence=True)`` (its
+    own road, textures and anomalies; frames ``seq_<seed + k>_<index>``), as a robot records
+    several drives. Returns the drive folders in order.
     """
     if drives < 1 or frames < drives:
         raise SystemExit(f"{frames} frames in {drives} drives: need 1 <= drives <= frames")
-    parts = out.with_name(out.name + ".drives")
-    entries: list[dict] = []
-    truth: dict = {}
-    for k in range(drives):
-        drive = parts / str(k)
-        truth_k = json.loads(write_dataset(drive, scene, frames // drives, seed + k,
-                                           sequence=True).read_text(encoding="utf-8"))
-        truth = truth or truth_k
-        entries += truth_k["frames"]
-        for sub in ("rgb", "right", "depth_u16", "label"):
-            (out / sub).mkdir(parents=True, exist_ok=True)
-            for path in (drive / sub).iterdir():
-                path.replace(out / sub / path.name)
-    write_json_atomic(out / "truth.json", {**truth, "frames": entries,
-                                           "drives": list(range(seed, seed + drives))})
-    shutil.rmtree(parts)
-    return out
+    return [write_dataset(out / f"drive{k:03d}", scene, frames // drives, seed + k,
+                          sequence=True).parent for k in range(drives)]
+
+
+def _frames(folders: list[Path]) -> list:
+    """The frames of several dataset folders, in order (one list to score)."""
+    return [frame for folder in folders for frame in open_dataset(folder)]
+
+
+def _label(drives: list[Path], out: Path, config) -> tuple[list[Path], float]:
+    """``edge-label`` of every drive into ``out/<drive>``: (label folders, labelled share)."""
+    folders, labelled, total = [], 0.0, 0
+    for drive in drives:
+        summary = label_source(SourceSpec("path", drive), out / drive.name, config=config)
+        n = len(open_dataset(drive))
+        folders.append(out / drive.name)
+        labelled += summary["labelled"] * n
+        total += n
+    return folders, labelled / total
 
 
 def _with_truth(inputs: Path, truth: Path, out: Path, *, keep_ignore: bool = False) -> Path:
@@ -130,23 +149,26 @@ def _with_truth(inputs: Path, truth: Path, out: Path, *, keep_ignore: bool = Fal
     return out
 
 
-def _train(data: Path, out: Path, args: argparse.Namespace) -> Path:
+def _train(data: list[Path], out: Path, args: argparse.Namespace) -> Path:
     from edge.training.engine import train
 
     overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": args.epochs,
                  "input_height": args.input[0], "input_width": args.input[1],
-                 "val_fraction": 0.0, "cache_dir": str(out.parent / "cache")}
+                 "val_fraction": 0.0, "cache_dir": str(out.parent / "cache"),
+                 **parse_set_args(args.overrides)}
     result = train(SMOKE_RECIPE.setup, data, out_dir=out, overrides=overrides,
                    device=args.device, progress=False)
     return result.last
 
 
-def _model_scores(checkpoint: Path, data: Path, device: str) -> tuple[float, float, float]:
-    """(drivable IoU, anomaly IoU, anomaly precision), 0..1, every labelled pixel of ``data``."""
+def _model_scores(checkpoint: Path, data: list[Path], device: str
+                  ) -> tuple[float, float, float]:
+    """(drivable IoU, anomaly IoU, anomaly precision), 0..1, every labelled pixel of the
+    folders ``data``."""
     from edge.evaluation import EvalConfig, evaluate
 
     config = EvalConfig(resolution="source", batch=8, device=device)
-    m = evaluate(checkpoint, data, config=config).metrics
+    m = evaluate(checkpoint, _frames(data), config=config, dataset_name="test").metrics
     c = m["classes"]
     return (c["drivable"]["iou"] / 100.0, c["anomaly"]["iou"] / 100.0,
             c["anomaly"]["precision"] / 100.0)
@@ -156,38 +178,41 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
     # the smoke recipe's scenes at 240 x 320: at 128 x 192 a 0.12 m baseline resolves 10 cm
     # only up to ~2.5 m (the sure range), short of the scenes' 1.2-4 m anomalies
     scene = SceneConfig.from_dict({**SMOKE_RECIPE.scene, "height": 240, "width": 320})
-    train_dir = write_drives(work / "train", scene, args.train_frames, args.drives, args.seed)
-    test_dir = write_drives(work / "test", scene, args.test_frames, args.test_drives,
-                            args.seed + 10_000)
+    train_drives = write_drives(work / "train", scene, args.train_frames, args.drives,
+                                args.seed)
+    test_drives = write_drives(work / "test", scene, args.test_frames, args.test_drives,
+                               args.seed + 10_000)
     stereo = pipeline_config(disparity="stereo")
     t0 = time.perf_counter()
-    geo = label_source(SourceSpec("path", train_dir), work / "train_geo", config=stereo)
-    test_geo = label_source(SourceSpec("path", test_dir), work / "test_geo", config=stereo)
+    train_geo, train_share = _label(train_drives, work / "train_geo", stereo)
+    test_geo, test_share = _label(test_drives, work / "test_geo", stereo)
     t_label = time.perf_counter() - t0
-    gt_train = _with_truth(work / "train_geo", train_dir, work / "train_gt")
-    test_eval = _with_truth(work / "test_geo", test_dir, work / "test_eval")
-    test_labelled = _with_truth(work / "test_geo", test_dir, work / "test_labelled",
-                                keep_ignore=True)
+
+    def with_truth(geo: list[Path], truth: list[Path], out: str, **kw) -> list[Path]:
+        return [_with_truth(g, t, work / out / g.name, **kw) for g, t in zip(geo, truth)]
+
+    train_gt = with_truth(train_geo, train_drives, "train_gt")
+    test_eval = with_truth(test_geo, test_drives, "test_eval")
+    test_labelled = with_truth(test_geo, test_drives, "test_labelled", keep_ignore=True)
 
     mode, labels = Tally(), Tally()
     pipe = Pipeline(config=stereo)
-    truth, frames = open_dataset(test_dir), open_dataset(work / "test_geo")
-    for i in range(len(truth)):
-        gt = truth[i].label
-        mode.add(pipe.process_frame(truth[i]).classes, gt)
-        labels.add(frames[i].label, gt, frames[i].label != 255)
+    for truth, geo in zip(_frames(test_drives), _frames(test_geo), strict=True):
+        assert truth.name == geo.name, (truth.name, geo.name)
+        mode.add(pipe.process_frame(truth).classes, truth.label)
+        labels.add(geo.label, truth.label, geo.label != 255)
 
     rows = [("geometry mode (SGBM), every pixel", mode.iou(1), mode.iou(2), mode.precision(2),
              ""),
             ("geometry labels, labelled pixels", labels.iou(1), labels.iou(2),
              labels.precision(2),
              f"{100 * labels.kept / labels.total:.0f}% labelled (train: "
-             f"{100 * geo['labelled']:.0f}%, test: {100 * test_geo['labelled']:.0f}%)")]
+             f"{100 * train_share:.0f}%, test: {100 * test_share:.0f}%)")]
     t0 = time.perf_counter()
-    a = _train(work / "train_geo", work / "run_geo", args)
+    a = _train(train_geo, work / "run_geo", args)
     t_a = time.perf_counter() - t0
     t0 = time.perf_counter()
-    b = _train(gt_train, work / "run_gt", args)
+    b = _train(train_gt, work / "run_gt", args)
     t_b = time.perf_counter() - t0
     rows.append(("model trained on geometry labels", *_model_scores(a, test_eval, args.device),
                  f"no ground truth; {t_a:.0f} s"))
@@ -248,6 +273,9 @@ def main() -> None:
                    help="network input size, pixels (the scenes are 240 x 320)")
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
+                   help="ModelConfig / TrainConfig key of both trainings (repeatable), "
+                        "e.g. class_weights=[1,1,1]")
     p.add_argument("--threads", type=int, default=2, help="torch threads (1 on a loaded machine)")
     p.add_argument("--device", default="cpu",
                    help="torch device of training and evaluation (cpu, cuda: a budget of "

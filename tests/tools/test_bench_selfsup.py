@@ -1,7 +1,7 @@
-"""tools/bench_selfsup.write_drives: several recorded drives read back as one synthetic dataset.
+"""tools/bench_selfsup: several recorded drives, one folder each; truth on the labels' pixels.
 
-Reference: each drive written on its own by ``write_dataset(..., sequence=True)``; the merged
-folder must hold exactly those frames (pixels and truth entries) under their own names.
+Reference: each drive written on its own by ``write_dataset(..., sequence=True)``; the
+bench's drive folders must hold exactly those frames (pixels and truth) under their names.
 """
 
 from __future__ import annotations
@@ -31,24 +31,23 @@ def _tool():
 
 
 def test_drives_are_the_sequences_of_their_seeds(tmp_path):
-    merged = open_dataset(_tool().write_drives(tmp_path / "all", SCENE, 5, 2, 7))
-    assert not (tmp_path / "all.drives").exists()
-    truth = json.loads((tmp_path / "all" / "truth.json").read_text())
-    assert truth["drives"] == [7, 8] and truth["sequence"] is True
-    names = []
-    for k, seed in enumerate((7, 8)):               # 5 frames in 2 drives: 2 frames each
-        ref_dir = write_dataset(tmp_path / f"ref{k}", SCENE, 2, seed, sequence=True).parent
+    drives = _tool().write_drives(tmp_path / "all", SCENE, 5, 2, 7)
+    assert drives == [tmp_path / "all" / "drive000", tmp_path / "all" / "drive001"]
+    for drive, seed in zip(drives, (7, 8)):          # 5 frames in 2 drives: 2 frames each
+        got = open_dataset(drive)
+        ref_dir = write_dataset(tmp_path / f"ref{seed}", SCENE, 2, seed, sequence=True).parent
         ref = open_dataset(ref_dir)
-        ref_truth = json.loads((ref_dir / "truth.json").read_text())
-        assert truth["frames"][2 * k:2 * k + 2] == ref_truth["frames"]
+        truth = json.loads((drive / "truth.json").read_text())
+        assert truth == json.loads((ref_dir / "truth.json").read_text())
+        assert truth["sequence"] is True and truth["seed"] == seed
+        assert got.names == ref.names and len(got) == 2
         for i in range(len(ref)):
-            name = ref.names[i]
-            got = merged[merged.names.index(name)]
-            np.testing.assert_array_equal(got.rgb, ref[i].rgb)
-            np.testing.assert_array_equal(got.label, ref[i].label)
-            np.testing.assert_array_equal(got.depth, ref[i].depth)
-            names.append(name)
-    assert sorted(merged.names) == sorted(names) and len(set(names)) == 4
+            np.testing.assert_array_equal(got[i].rgb, ref[i].rgb)
+            np.testing.assert_array_equal(got[i].label, ref[i].label)
+            np.testing.assert_array_equal(got[i].depth, ref[i].depth)
+    frames = _tool()._frames(drives)
+    assert [f.name for f in frames] == open_dataset(drives[0]).names + \
+        open_dataset(drives[1]).names
 
 
 def test_more_drives_than_frames_is_refused(tmp_path):
