@@ -28,7 +28,7 @@ examples:
       --init-checkpoint RTFNet_50.pth
   edge-train --resume runs/e/last.pt --epochs 150          # continue to epoch 150
   edge-train --setup E --data labels/drive1 --data labels/drive2 --data labels/drive3 \
-      --val-data labels/drive4 --out runs/selfsup            # several recorded drives
+      --val-data labels/drive4 --val-data labels/drive5 --out runs/selfsup  # drives
   edge-train --setup E --set depth=18 --set input_height=64 --set input_width=96 \\
       --data out/synth --set val_fraction=0.2 --epochs 5 --out runs/tiny
   torchrun --standalone --nproc_per_node=4 --no-python edge-train --setup E \\
@@ -44,7 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, action="append", metavar="DIR",
                    help="training dataset folder; repeat for several (each drive's "
                         "edge-label folder): they train as one set")
-    p.add_argument("--val-data", help="validation dataset folder")
+    p.add_argument("--val-data", action="append", metavar="DIR",
+                   help="validation dataset folder; repeat for several (held-out drives)")
     p.add_argument("--layout", default="auto", choices=["auto", "gmrp", "synthetic", "kitti"],
                    help="dataset layout (default: detected)")
     p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",

@@ -19,7 +19,8 @@ the validation frames; counts are summed across processes), then on rank
 ``--resume``) and one record in ``log.jsonl``.
 
 Run folder: ``config.yaml`` (resolved model and train configs, data: the
-training folders as a list with their frame counts, the cache folders,
+training and validation folders as lists, the training folders' frame
+counts, the cache folders,
 initialisation, world size; written atomically at the start),
 ``log.jsonl`` (one JSON object per line: ``{"event": "epoch", ...}`` and,
 with ``log_every``, ``{"event": "step", ...}``; an append-only log whose
@@ -121,7 +122,8 @@ class TrainResult:
 def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None,
           data: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], *,
           out_dir: str | os.PathLike[str],
-          val_data: str | os.PathLike[str] | None = None, layout: str = "auto",
+          val_data: str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | None = None,
+          layout: str = "auto",
           overrides: Mapping[str, Any] | None = None,
           resume: str | os.PathLike[str] | None = None,
           backbone_weights: str | os.PathLike[str] | None = None,
@@ -135,8 +137,9 @@ def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None
             several (drives recorded and labelled one by one): they train as
             one set, each split and cached on its own.
         out_dir: the run folder (created).
-        val_data: validation folder; without it ``val_fraction`` splits each
-            training folder (``val_list`` / ``train_list``: one folder only).
+        val_data: validation folder, or several (held-out drives); without it
+            ``val_fraction`` splits each training folder (``val_list`` /
+            ``train_list``: one training and at most one validation folder).
         layout: reader layout of all folders (``auto`` detects each).
         overrides: ``--set`` keys of ModelConfig and TrainConfig.
         resume: a ``last.pt`` / ``best.pt`` of an earlier run: weights,
@@ -161,13 +164,14 @@ def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None
     if cfg.class_weights and len(cfg.class_weights) != model_cfg.num_classes:
         raise ConfigError(f"class_weights: {len(cfg.class_weights)} weight(s) for "
                           f"{model_cfg.num_classes} classes; give one per class")
-    folders = _training_folders(data)
+    folders = _folders(data, "--data")
+    val_folders = _folders(val_data, "--val-data") if val_data is not None else []
     frames = [open_dataset(d, layout) for d in folders]   # fail fast on bad data
-    val_frames = open_dataset(val_data, layout) if val_data is not None else None
+    val_frames = [open_dataset(d, layout) for d in val_folders]
     dev = select_device(device)
     ctx = DistContext.from_env(dev.type)
     try:
-        return _train(model_cfg, cfg, ctx, data=folders, frames=frames, val_data=val_data,
+        return _train(model_cfg, cfg, ctx, data=folders, frames=frames, val_data=val_folders,
                       val_frames=val_frames,
                       out_dir=Path(out_dir), resume=resume, resume_ckpt=resume_ckpt,
                       backbone_weights=backbone_weights, init_checkpoint=init_checkpoint,
@@ -176,16 +180,17 @@ def train(setup: str | os.PathLike[str] | Mapping[str, Any] | ModelConfig | None
         ctx.close()
 
 
-def _training_folders(data: Any) -> list[str]:
-    """``data`` as a list of folder names; InputError when empty or a folder repeats."""
+def _folders(data: Any, flag: str) -> list[str]:
+    """A folder or several as a list of names; InputError when empty or a folder repeats
+    (``flag``: the option named in the message)."""
     folders = [str(data)] if isinstance(data, (str, os.PathLike)) else [str(d) for d in data]
     if not folders:
-        raise InputError("no training data; name a dataset folder with --data DIR")
+        raise InputError(f"no dataset folder given; name one with {flag} DIR")
     seen: dict[Path, str] = {}
     for d in folders:
         key = Path(d).resolve()
         if key in seen:
-            raise InputError(f"--data names {d} twice (also as {seen[key]}); give each "
+            raise InputError(f"{flag} names {d} twice (also as {seen[key]}); give each "
                              f"folder once")
         seen[key] = d
     return folders
@@ -293,7 +298,7 @@ def _resolved_config(model_cfg: ModelConfig, run: _Run, *, data: Any, val_data: 
     train_ds, val_ds = run.data.train, run.data.val
     return {
         "model": config_to_dict(model_cfg), "train": config_to_dict(run.cfg),
-        "data": {"train": list(data), "val": str(val_data) if val_data else None,
+        "data": {"train": list(data), "val": list(val_data),
                  "layout": run.data.layout, "train_frames": len(train_ds),
                  "folder_frames": [len(p) for p in train_ds.parts],
                  "val_frames": len(val_ds) if val_ds else 0,
@@ -323,7 +328,7 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
     run = _Run(model=model, net=net, optimizer=optimizer, scheduler=scheduler, weights=weights,
                data=loaded, folder=RunFolder(out_dir, ctx.main), cfg=cfg, ctx=ctx,
                device=device, progress=progress,
-               val_name=str(val_data) if val_data else ", ".join(data))
+               val_name=", ".join(val_data or data))
     if resume_ckpt is not None:
         _resume_state(run, resume_ckpt)
     run.history = run.folder.history(run.start_epoch if resume_ckpt is not None else None)

@@ -55,25 +55,26 @@ class TrainData:
     layout: str
 
 
-def _parts(cfg: TrainConfig, frames: Sequence[Any], val_frames: Any | None
+def _parts(cfg: TrainConfig, frames: Sequence[Any], val_frames: Sequence[Any]
            ) -> tuple[list[tuple[Any, list[int]]], list[tuple[Any, list[int]]]]:
     """(reader, training indices) per training folder and (reader, validation indices)
     per validation part.
 
-    With ``val_frames`` every frame of it validates (or its ``val_list``); without
-    it, ``val_fraction`` (seeded) holds out that share of each training folder, or
-    the name lists split the one folder they name.
+    With ``val_frames`` every frame of them validates (or the ``val_list`` frames
+    of the one validation folder); without, ``val_fraction`` (seeded) holds out
+    that share of each training folder, or the name lists split the one folder.
     """
-    if len(frames) > 1 and (cfg.train_list or cfg.val_list):
+    if (len(frames) > 1 or len(val_frames) > 1) and (cfg.train_list or cfg.val_list):
         raise ConfigError("train_list / val_list name the frames of one folder; with "
-                          "several --data folders use val_fraction or --val-data")
+                          "several --data or --val-data folders use val_fraction or "
+                          "whole folders")
     train_list = read_name_list(cfg.train_list) if cfg.train_list else None
     val_list = read_name_list(cfg.val_list) if cfg.val_list else None
-    if val_frames is not None:
+    if val_frames:
         train = [(f, split_indices(f.names, train_list=train_list)[0]) for f in frames]
-        val_idx = split_indices(val_frames.names, val_list=val_list)[1] if val_list else \
-            list(range(len(val_frames)))
-        return train, [(val_frames, val_idx)] if val_idx else []
+        val = [(f, split_indices(f.names, val_list=val_list)[1] if val_list else
+                list(range(len(f)))) for f in val_frames]
+        return train, [(f, idx) for f, idx in val if idx]
     train, val = [], []
     for f in frames:
         train_idx, val_idx = split_indices(f.names, val_fraction=cfg.val_fraction,
@@ -86,7 +87,7 @@ def _parts(cfg: TrainConfig, frames: Sequence[Any], val_frames: Any | None
 
 
 def load_data(cfg: TrainConfig, meta: ModelMetadata, frames: Sequence[Any],
-              val_frames: Any | None, ctx: DistContext, device: torch.device,
+              val_frames: Sequence[Any], ctx: DistContext, device: torch.device,
               progress: bool) -> TrainData:
     """The datasets (cached when ``cfg.cache``), the sampler and the loader of a run.
 
@@ -94,7 +95,7 @@ def load_data(cfg: TrainConfig, meta: ModelMetadata, frames: Sequence[Any],
         cfg: the training config.
         meta: the model's metadata (modality, normalisation, input size).
         frames: the training readers, one per dataset folder; val_frames: the
-            validation reader, or None to split each training folder
+            validation readers, or none to split each training folder
             (``val_fraction``; ``val_list`` with one folder).
         ctx: the process's place in the run; device: its device.
         progress: a tqdm bar while the cache fills (rank 0).

@@ -62,6 +62,15 @@ def test_several_data_folders_train_as_one_set(data, tmp_path, capsys):
     assert len(resolved["cache"]) == 2 and resolved["layout"] == "synthetic"
     records = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
     assert records[0]["steps"] == 2                       # 6 frames / batch 3
+    # several validation folders: every frame of each validates
+    held = write_tiny_dataset(tmp_path / "drive3", 2, 33)
+    assert main(["--setup", "E", "--data", str(second), "--val-data", str(data),
+                 "--val-data", str(held), "--out", str(tmp_path / "run2"), "--epochs", "1",
+                 "--batch-size", "4", "--device", "cpu", *TINY_SETS, "--set",
+                 f"cache_dir={tmp_path / 'c'}", "--json"]) == 0
+    capsys.readouterr()
+    resolved = yaml.safe_load((tmp_path / "run2" / "config.yaml").read_text())["data"]
+    assert resolved["val"] == [str(data), str(held)] and resolved["val_frames"] == 6
     # a folder named twice, and name lists with several folders
     assert main(["--setup", "E", "--data", str(data), "--data", str(data) + "/", "--out",
                  str(tmp_path / "r")]) == 2
@@ -70,7 +79,7 @@ def test_several_data_folders_train_as_one_set(data, tmp_path, capsys):
     lst.write_text("000000\n")
     assert main(["--setup", "E", "--data", str(data), "--data", str(second), "--out",
                  str(tmp_path / "r"), *TINY_SETS, "--set", f"val_list={lst}"]) == 2
-    assert "several --data folders" in _error_line(capsys)
+    assert "several --data or --val-data folders" in _error_line(capsys)
 
 
 def test_missing_data_dir(tmp_path, capsys):
