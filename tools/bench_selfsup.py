@@ -130,7 +130,7 @@ def _label(drives: list[Path], out: Path, config) -> tuple[list[Path], float]:
     folders, labelled, total = [], 0.0, 0
     for drive in drives:
         summary = label_source(SourceSpec("path", drive), out / drive.name, config=config)
-        n = len(open_dataset(drive))
+        n = summary["frames"]
         folders.append(out / drive.name)
         labelled += summary["labelled"] * n
         total += n
