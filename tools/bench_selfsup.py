@@ -48,6 +48,19 @@ the halo around each anomaly), where it never had a label. Its recall on the lab
 pixels (0.72 at weight 1) stays under theirs (0.78): it learns their systematic misses,
 the low bases and flat anomalies the geometry cannot tell from the road.
 
+Three more levers on the 64 drives in one folder (2026-12-21, retrained over a kept
+``--work``; every pixel / the labels' pixels; that run's default 0.502 / 0.651):
+``--margin 0`` (89 % labelled; the labels 0.717 on their pixels) 0.463 / 0.635; the road
+beyond the sure range labelled drivable instead of 255 (a trial rule in
+``edge/geometry/labels.py``, not kept: 93 % labelled, the labels 0.706) 0.484 / 0.601,
+anomaly precision 0.60 -> 0.69, drivable IoU 0.921 -> 0.931; ``--epochs 24`` (4x the
+budget, the learning rate annealed to 0.0005, training loss 0.022) 0.433 / 0.623, its false
+anomaly pixels on never-labelled pixels away from any anomaly 9.9 k -> 24.8 k: a longer
+training fits the labels' errors and the unlabelled pixels more, not less. An offset on
+the anomaly logit at test time traces the PR curve: the default model's best every-pixel
+IoU is 0.531 (offset -1, precision 0.73), on the labels' pixels 0.667 (-0.5); the
+ground-truth model's 0.684.
+
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
@@ -72,6 +85,7 @@ import numpy as np
 
 from edge.data.readers import open_dataset
 from edge.data.synthetic import SceneConfig, write_dataset
+from edge.geometry.labels import LabelConfig
 from edge.overrides import parse_set_args
 from edge.pipeline import Pipeline
 from edge.pipeline.app import SourceSpec, pipeline_config
@@ -125,11 +139,13 @@ def _frames(folders: list[Path]) -> list:
     return [frame for folder in folders for frame in open_dataset(folder)]
 
 
-def _label(drives: list[Path], out: Path, config) -> tuple[list[Path], float]:
+def _label(drives: list[Path], out: Path, config, labels: LabelConfig
+           ) -> tuple[list[Path], float]:
     """``edge-label`` of every drive into ``out/<drive>``: (label folders, labelled share)."""
     folders, labelled, total = [], 0.0, 0
     for drive in drives:
-        summary = label_source(SourceSpec("path", drive), out / drive.name, config=config)
+        summary = label_source(SourceSpec("path", drive), out / drive.name, config=config,
+                               labels=labels)
         n = summary["frames"]
         folders.append(out / drive.name)
         labelled += summary["labelled"] * n
@@ -183,9 +199,10 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
     test_drives = write_drives(work / "test", scene, args.test_frames, args.test_drives,
                                args.seed + 10_000)
     stereo = pipeline_config(disparity="stereo")
+    labels_config = LabelConfig(margin=args.margin, border=args.border)
     t0 = time.perf_counter()
-    train_geo, train_share = _label(train_drives, work / "train_geo", stereo)
-    test_geo, test_share = _label(test_drives, work / "test_geo", stereo)
+    train_geo, train_share = _label(train_drives, work / "train_geo", stereo, labels_config)
+    test_geo, test_share = _label(test_drives, work / "test_geo", stereo, labels_config)
     t_label = time.perf_counter() - t0
 
     def with_truth(geo: list[Path], truth: list[Path], out: str, **kw) -> list[Path]:
@@ -276,6 +293,10 @@ def main() -> None:
     p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
                    help="ModelConfig / TrainConfig key of both trainings (repeatable), "
                         "e.g. class_weights=[1,1,1]")
+    p.add_argument("--margin", type=float, default=LabelConfig.margin,
+                   help="edge-label --margin of the geometry labels, sigmas")
+    p.add_argument("--border", type=int, default=LabelConfig.border,
+                   help="edge-label --border of the geometry labels, pixels")
     p.add_argument("--threads", type=int, default=2, help="torch threads (1 on a loaded machine)")
     p.add_argument("--device", default="cpu",
                    help="torch device of training and evaluation (cpu, cuda: a budget of "
@@ -305,7 +326,8 @@ def main() -> None:
         print(f"\nSelf-supervised on synthetic sequences ({args.train_frames} training frames "
               f"in {args.drives} drives, {args.test_frames} held-out in {args.test_drives}, "
               f"320x240, network {args.input[1]}x{args.input[0]}, {args.epochs} epochs, "
-              f"seed {args.seed})\n")
+              f"seed {args.seed}, labels --margin {args.margin:g} --border {args.border}"
+              f"{', --set ' + ' '.join(args.overrides) if args.overrides else ''})\n")
         rows = synthetic(args, work)
         print("| labels / model | drivable IoU | anomaly IoU | anomaly precision | note |\n"
               "|---|---:|---:|---:|---|")
