@@ -48,7 +48,7 @@ the halo around each anomaly), where it never had a label. Its recall on the lab
 pixels (0.72 at weight 1) stays under theirs (0.78): it learns their systematic misses,
 the low bases and flat anomalies the geometry cannot tell from the road.
 
-Three more levers on the 64 drives in one folder (2026-12-21, retrained over a kept
+Five more levers on the 64 drives in one folder (2026-12-21, retrained over a kept
 ``--work``; every pixel / the labels' pixels; that run's default 0.502 / 0.651):
 ``--margin 0`` (89 % labelled; the labels 0.717 on their pixels) 0.463 / 0.635; the road
 beyond the sure range labelled drivable instead of 255 (a trial rule in
@@ -56,7 +56,10 @@ beyond the sure range labelled drivable instead of 255 (a trial rule in
 anomaly precision 0.60 -> 0.69, drivable IoU 0.921 -> 0.931; ``--epochs 24`` (4x the
 budget, the learning rate annealed to 0.0005, training loss 0.022) 0.433 / 0.623, its false
 anomaly pixels on never-labelled pixels away from any anomaly 9.9 k -> 24.8 k: a longer
-training fits the labels' errors and the unlabelled pixels more, not less. An offset on
+training fits the labels' errors and the unlabelled pixels more, not less; the learning
+rate annealed within 6 epochs (``--set lr_decay=0.68``) 0.482 / 0.631; every measured pixel
+keeping the geometry class (255 on holes only, a trial rule: the labels 0.603 on their 98 %)
+0.455 / 0.556, drivable 0.938. An offset on
 the anomaly logit at test time traces the PR curve: the default model's best every-pixel
 IoU is 0.531 (offset -1, precision 0.73), on the labels' pixels 0.667 (-0.5); the
 ground-truth model's 0.684.
