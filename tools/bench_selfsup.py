@@ -59,10 +59,9 @@ anomaly pixels on never-labelled pixels away from any anomaly 9.9 k -> 24.8 k: a
 training fits the labels' errors and the unlabelled pixels more, not less; the learning
 rate annealed within 6 epochs (``--set lr_decay=0.68``) 0.482 / 0.631; every measured pixel
 keeping the geometry class (255 on holes only, a trial rule: the labels 0.603 on their 98 %)
-0.455 / 0.556, drivable 0.938. An offset on
-the anomaly logit at test time traces the PR curve: the default model's best every-pixel
-IoU is 0.531 (offset -1, precision 0.73), on the labels' pixels 0.667 (-0.5); the
-ground-truth model's 0.684.
+0.455 / 0.556, drivable 0.938. An offset on the anomaly logit at test time traces the PR
+curve: the default model's best every-pixel IoU is 0.531 (offset -1, precision 0.73), on
+the labels' pixels 0.667 (-0.5); the ground-truth model's 0.684.
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
