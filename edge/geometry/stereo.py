@@ -8,6 +8,11 @@ frame (a robot's stream keeps one size). Defaults scale with the image:
   multiple of 16 (OpenCV's requirement): 48 at 320 px, 64 at 480 px, 128 at
   the cropped 920 px GMRP frames. A point at the minimum range of a typical
   robot camera (focal ~ 0.75 width) then stays inside the search range.
+  It is not a speed lever: the rendered rig's lowest camera (0.4 m, pitched
+  0.16 rad down, 320 x 480) sees the road at its bottom rows at 65-69 px of
+  disparity, so 64 already misses 9-16 rows there and 48 would miss 63-71
+  of the 320 (the plane's disparity ``(B / h)(fy sin(pitch) + (v - cy)
+  cos(pitch))`` is 64.6 px at the last row).
 - ``block_size``: SGBM 5 up to 640 px wide, 7 above; BM 9 up to 480 px, 15
   above (BM needs larger windows for a stable match).
 - SGBM smoothness penalties from the block size, OpenCV's recommendation
