@@ -3,8 +3,8 @@
 Measured on this project's DFM-RTFNet (``tools/bench_int8.py``): ORT CPU
 fuses ``DequantizeLinear -> Conv -> QuantizeLinear`` into ``QLinearConv``
 (VNNI int8 kernels) but has no integer ``ConvTranspose``, and runs a few
-ops much slower on uint8 than on float. Three measures, all optional
-(``Int8Options.cpu_speedups``):
+ops much slower on uint8 than on float. Four measures, all optional
+(``Int8Options.cpu_speedups``; rule 4 ``Int8Options.signed_matmul``):
 
 1. **ConvTranspose k2 s2 -> 1x1 Conv + a 2x2 pixel shuffle** (exact). The
    decoder's upsampling ``ConvTranspose`` (kernel 2, stride 2, no padding,
@@ -35,6 +35,22 @@ ops much slower on uint8 than on float. Three measures, all optional
    feeds the float ``dfm`` node directly, so quantising it only adds a
    ``DequantizeLinear`` of the largest tensor of the fusion; in float the
    kernels also keep their full precision.
+4. **A MatMul's second operand quantised signed** when it is not a weight
+   (the DFM's ``W2 F'`` and ``alpha K``, whose right operands are the
+   reshaped ``dfm`` output and bank): ORT's x86 integer GEMM (MLAS) has
+   VNNI kernels for uint8 x int8 only; with both operands uint8 (the
+   default activation type) its ``QLinearMatMul`` takes a widening uint8 x
+   uint8 path, and int8 x uint8 is not implemented. Measured on this
+   machine (2 threads, AVX-512 VNNI, the five ``W2 F'`` shapes of RTFNet-50
+   at 320x480, 0.16-0.63 GMAC each): uint8 x uint8 1.2-5.1 ms, uint8 x
+   int8 1.0-2.0 ms, fp32 1.9-7.6 ms. The operand gets symmetric int8 (zero
+   point 0) through ``quantize_static``'s ``TensorQuantOverrides``, as do
+   the tensors it is reshaped from, so the Q / DQ pairs around the
+   ``Reshape`` still cancel; the INT8 model asks ORT to keep int8
+   activations (``edge.runtime.session``), else its x86 optimiser turns
+   them back into uint8. E, RTFNet-50, 320x480: QLinearMatMul 17.7 -> 11.2
+   ms per run, INT8 3-7 % faster (``tools/bench_int8.py --variants
+   default,uint8-matmul``).
 """
 
 from __future__ import annotations
@@ -45,7 +61,7 @@ import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
-__all__ = ["CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes"]
+__all__ = ["CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes", "signed_operands"]
 
 
 @dataclasses.dataclass
@@ -199,3 +215,35 @@ def cpu_float_nodes(model: onnx.ModelProto) -> list[str]:
         if gen is not None and gen.op_type == "Conv":
             picked.append(gen.name)
     return picked
+
+
+#: Data-movement ops a signed operand is followed back through (rule 4).
+_RESHAPES = ("Reshape", "Flatten", "Squeeze", "Unsqueeze")
+
+
+def signed_operands(model: onnx.ModelProto) -> list[str]:
+    """Tensors rule 4 of the module docstring quantises as symmetric int8 (graph order).
+
+    Each MatMul's second input that is not an initializer, and the tensors it
+    is reshaped from (through :data:`_RESHAPES` whose input has that one
+    consumer and is no initializer).
+    """
+    inits = {i.name for i in model.graph.initializer}
+    producer = {o: n for n in model.graph.node for o in n.output}
+    uses: dict[str, int] = {}
+    for node in model.graph.node:
+        for name in node.input:
+            uses[name] = uses.get(name, 0) + 1
+    picked: list[str] = []
+    for node in model.graph.node:
+        if node.op_type != "MatMul" or node.input[1] in inits:
+            continue
+        name = node.input[1]
+        picked.append(name)
+        source = producer.get(name)
+        while (source is not None and source.op_type in _RESHAPES
+               and source.input[0] not in inits and uses.get(source.input[0]) == 1):
+            name = source.input[0]
+            picked.append(name)
+            source = producer.get(name)
+    return list(dict.fromkeys(picked))

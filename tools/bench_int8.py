@@ -47,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 VARIANTS: dict[str, dict] = {
     "default": {},                          # u8 act, s8 per-channel weights, CPU speed-ups
     "no-speedups": {"cpu_speedups": False},  # the same without calibration.rewrites
+    "uint8-matmul": {"signed_matmul": False},  # without its rule 4 (uint8 x uint8 MatMuls)
     "s8s8": {"activation_type": "int8", "symmetric_activations": True},
     "per-tensor": {"per_channel": False},
     "reduce-range": {"reduce_range": True},

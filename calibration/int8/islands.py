@@ -30,7 +30,8 @@ class WorkingGraph:
         model: the input graph, rewritten with ``cpu_speedups`` (else the input itself).
         replaced: ConvTranspose node name -> (conv, last shuffle node) names of the rewrite.
         speedups: ``{"convtranspose_to_shuffle": [...], "float_nodes": [...]}``
-            (empty without ``cpu_speedups``).
+            with ``cpu_speedups``, and ``"signed_operands": [...]`` with
+            ``signed_matmul`` (else empty).
     """
 
     model: Any
@@ -42,17 +43,24 @@ class WorkingGraph:
         """The nodes the CPU rules keep float (rules 2 and 3 of :mod:`calibration.rewrites`)."""
         return list(self.speedups.get("float_nodes", []))
 
+    @property
+    def signed_operands(self) -> list[str]:
+        """The tensors quantised as symmetric int8 (rule 4 of :mod:`calibration.rewrites`)."""
+        return list(self.speedups.get("signed_operands", []))
+
 
 def working_graph(proto: Any, opts: Int8Options) -> WorkingGraph:
-    """``proto`` with the CPU measures of :mod:`calibration.rewrites` when ``cpu_speedups``."""
-    if not opts.cpu_speedups:
-        return WorkingGraph(proto, {}, {})
-    from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes
+    """``proto`` with the CPU measures of :mod:`calibration.rewrites` when ``cpu_speedups``
+    (rule 4's operands with ``signed_matmul``; ConvTranspose rewrites keep tensor names)."""
+    from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes, signed_operands
 
+    signed = {"signed_operands": signed_operands(proto)} if opts.signed_matmul else {}
+    if not opts.cpu_speedups:
+        return WorkingGraph(proto, {}, signed)
     rewrite = convtranspose_to_shuffle(proto)
     return WorkingGraph(rewrite.model, rewrite.replaced,
                         {"convtranspose_to_shuffle": sorted(rewrite.replaced),
-                         "float_nodes": cpu_float_nodes(rewrite.model)})
+                         "float_nodes": cpu_float_nodes(rewrite.model), **signed})
 
 
 def exclusion_levels(graph: WorkingGraph, exclude: Sequence[str]

@@ -5,6 +5,7 @@ Tested by ``tests/calibration/test_int8.py`` and ``tests/cli/test_calibrate.py``
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -26,6 +27,7 @@ from calibration.int8.table import tensor_names, write_table
 from calibration.report_paths import report_path
 from edge.errors import ConfigError
 from edge.io import write_json_atomic
+from edge.runtime.session import MODEL_SESSION_CONFIG
 
 __all__ = ["quantize_int8"]
 
@@ -81,6 +83,8 @@ def quantize_int8(model: str | os.PathLike[str], data: str | os.PathLike[str],
     try:
         q = quantize_on_twin(Path(model), graph, form, feeds, levels, opts, workdir, large)
         info = quantization_info(opts, len(feeds), q.exclusion, q.float_nodes, graph.speedups)
+        if q.signed:   # keep the int8 MatMul operands int8 in ORT (edge.runtime.session)
+            props[MODEL_SESSION_CONFIG] = json.dumps({"session.qdqisint8allowed": "1"})
         (workdir / "out").mkdir()
         staged = workdir / "out" / out_path.name
         trt = opts.target == "tensorrt"

@@ -65,6 +65,11 @@ class Int8Options:
             (ConvTranspose k2 s2 as 1x1 Conv + pixel shuffle, float MaxPool after
             non-conv ops, float DFM kernel convs); None = the target's (cpu:
             True, tensorrt: False).
+        signed_matmul: rule 4 of :mod:`calibration.rewrites`: each MatMul's
+            right operand that is no weight quantised as symmetric int8 (ORT's
+            VNNI uint8 x int8 kernel instead of uint8 x uint8); None =
+            ``cpu_speedups``. Only with uint8 activations and without
+            ``reduce_range``.
         trt_version: the TensorRT version ``check-trt`` checks a tensorrt
             target against (None: the installed one, else 10.3).
         fp16: also export and measure an FP16 model (needs the checkpoint).
@@ -85,6 +90,7 @@ class Int8Options:
     exclude: tuple[str, ...] = ("auto",)
     min_agreement: float = 0.98
     cpu_speedups: bool | None = None
+    signed_matmul: bool | None = None
     trt_version: str | None = None
     fp16: bool = True
     threads: int | None = None
@@ -98,6 +104,8 @@ class Int8Options:
                             ("symmetric_activations", trt), ("cpu_speedups", not trt)):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
+        if self.signed_matmul is None:
+            object.__setattr__(self, "signed_matmul", self.cpu_speedups)
         if trt and (self.activation_type != "int8" or not self.symmetric_activations
                     or self.reduce_range or not self.per_channel or self.cpu_speedups):
             raise ConfigError("--target tensorrt needs int8 symmetric activations and "

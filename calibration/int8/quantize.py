@@ -84,13 +84,16 @@ def _calibrate(twin_path: Path, feeds: Sequence[dict[str, np.ndarray]], opts: In
 
 
 def _quantize(model_path: Path, out_path: Path, cache: Path, opts: Int8Options,
-              exclude: Sequence[str], large: bool) -> None:
+              exclude: Sequence[str], signed: Sequence[str], large: bool) -> None:
+    """``quantize_static`` of ``model_path`` with ``exclude`` kept float and the ``signed``
+    tensors symmetric int8 (rule 4 of :mod:`calibration.rewrites`; uint8 activations only)."""
     from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
 
     from export.dynamic_channelwise import register_schema
 
     register_schema()
     act = QuantType.QUInt8 if opts.activation_type == "uint8" else QuantType.QInt8
+    overrides = {name: [{"quant_type": QuantType.QInt8, "symmetric": True}] for name in signed}
     with _quiet():
         quantize_static(
             str(model_path), str(out_path), None, quant_format=QuantFormat.QDQ,
@@ -101,7 +104,8 @@ def _quantize(model_path: Path, out_path: Path, cache: Path, opts: Int8Options,
             extra_options={"ActivationSymmetric": opts.symmetric_activations,
                            "WeightSymmetric": True,
                            # TensorRT has no int32 DequantizeLinear: biases stay float
-                           "QuantizeBias": opts.target != "tensorrt"})
+                           "QuantizeBias": opts.target != "tensorrt",
+                           "TensorQuantOverrides": overrides})
 
 
 def agreement(reference: Path, candidate: Path, feeds: Sequence[dict[str, np.ndarray]],
@@ -129,6 +133,9 @@ class Quantised:
         exclusion: the level kept (keywords / names).
         always: the nodes every level keeps float (dfm or decomposition nodes, CPU rules).
         excluded: the further nodes the kept level made float.
+        signed: the tensors quantised as symmetric int8 (rule 4 of
+            :mod:`calibration.rewrites`; empty for int8 activations and with
+            ``reduce_range``).
         agreement: its argmax agreement with FP32 on the calibration frames.
     """
 
@@ -138,6 +145,7 @@ class Quantised:
     always: list[str]
     excluded: list[str]
     agreement: float
+    signed: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def float_nodes(self) -> list[str]:
@@ -176,6 +184,12 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
     target = source if form == "custom" else twin_path
     always = ([n.name for n in dfm_nodes(work)] if form == "custom"
               else twin.decomposition_nodes) + graph.float_nodes
+    target_model = work if form == "custom" else twin.model
+    present = {t for n in target_model.graph.node for t in n.output}
+    # int8 activations are signed already; reduce_range is for CPUs without VNNI, whose
+    # u8 x s8 pair sums saturate int16 (ORT takes no 7-bit range for an activation)
+    signed = ([t for t in graph.signed_operands if t in present]
+              if opts.activation_type == "uint8" and not opts.reduce_range else [])
     chosen: tuple[str, ...] = ()
     excluded: list[str] = []
     agreed = float("nan")
@@ -184,9 +198,9 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
         # on the (rewritten) input graph: its non-dfm node names are the twin's, and only
         # it has the dfm nodes the generators keyword starts from
         excluded = [n for n in exclusion_nodes(work, level) if n not in always]
-        _quantize(target, candidate, cache, opts, always + excluded, large)
+        _quantize(target, candidate, cache, opts, always + excluded, signed, large)
         agreed = agreement(model, candidate, feeds, opts.threads)
         chosen = level
         if agreed >= opts.min_agreement:
             break
-    return Quantised(candidate, ranges, chosen, always, excluded, agreed)
+    return Quantised(candidate, ranges, chosen, always, excluded, agreed, signed)

@@ -26,6 +26,15 @@ at the same CPU time per forward (541 vs 547 ms, 15 round-robin forwards);
 no arena as well gives 321 MiB for 5 % more CPU time (577 ms), so the arena
 stays. Pre-packing off (INT8 393 MiB) makes INT8 about 4x slower; graph
 optimisation below ``all`` drops the NCHWc / QDQ fusions (INT8 686 MiB).
+
+A model may carry ORT session config entries its graph needs, as JSON in the
+metadata key :data:`MODEL_SESSION_CONFIG` (only the keys of
+:data:`MODEL_SESSION_KEYS`; any other is a user error naming the key). The
+INT8 job writes ``{"session.qdqisint8allowed": "1"}`` when it quantised a
+MatMul operand as int8 (rule 4 of :mod:`calibration.rewrites`): without it
+ORT's x86 graph optimiser converts every int8 activation back to uint8 (its
+``QDQS8ToU8Transformer``) and the MatMul runs on the slow uint8 x uint8
+kernel again.
 """
 
 from __future__ import annotations
@@ -42,10 +51,15 @@ from edge.runtime.providers import PREFERRED_PROVIDERS, ResolvedProviders, resol
 if TYPE_CHECKING:  # pragma: no cover
     import onnxruntime
 
-__all__ = ["DEFAULT_MEMORY", "PREFERRED_PROVIDERS", "SessionMemory", "available_providers",
-           "create_session", "select_providers"]
+__all__ = ["DEFAULT_MEMORY", "MODEL_SESSION_CONFIG", "MODEL_SESSION_KEYS",
+           "PREFERRED_PROVIDERS", "SessionMemory", "available_providers", "create_session",
+           "select_providers"]
 
 _OPT_LEVELS = ("disable", "basic", "extended", "all")
+#: Metadata key of the ORT session config entries a model asks for (a JSON object).
+MODEL_SESSION_CONFIG = "ort_session_config"
+#: The session config keys a model may set (module docstring).
+MODEL_SESSION_KEYS = frozenset({"session.qdqisint8allowed"})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,6 +169,28 @@ def _thread_options(options: Any, threads: int | None, spinning: bool,
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
 
 
+def _model_config(options: Any, header: Any) -> None:
+    """The model's own session config entries (:data:`MODEL_SESSION_CONFIG`) on ``options``."""
+    import json
+
+    text = header.metadata.get(MODEL_SESSION_CONFIG)
+    if not text:
+        return
+    try:
+        entries = json.loads(text)
+    except ValueError:
+        entries = None
+    if not isinstance(entries, dict):
+        raise InputError(f"model {header.path}: metadata {MODEL_SESSION_CONFIG!r} is not a JSON "
+                         f"object; re-create the model with edge-calibrate / edge-export")
+    for key, value in entries.items():
+        if key not in MODEL_SESSION_KEYS:
+            raise InputError(f"model {header.path} asks for ONNX Runtime session option "
+                             f"{key!r}, which dfm-edge does not set; re-create the model "
+                             f"with this version's edge-calibrate")
+        options.add_session_config_entry(key, str(value))
+
+
 def create_session(model_path: str | os.PathLike[str], *,
                    providers: Sequence[str] | None = None,
                    threads: int | None = None,
@@ -207,6 +243,7 @@ def create_session(model_path: str | os.PathLike[str], *,
     _memory_options(ort, options, memory)
     options.log_severity_level = 3
     _thread_options(options, threads, spinning, profile_prefix)
+    _model_config(options, header)
     if resolved is None:
         resolved = resolve_providers(providers, fp16=fp16, int8_table=int8_table,
                                      engine_cache=engine_cache, timing_cache=timing_cache,

@@ -108,6 +108,52 @@ def test_upsampling_runs_as_one_uint8_block_copy_in_ort(int8_custom, custom, tmp
     assert not any(n.name.endswith(("/to_nhwc", "/to_nchw")) for n in ops)
 
 
+def _matmul_zero_point_types(graph: onnx.GraphProto, b_index: int) -> list[tuple[int, int]]:
+    """(A, B) zero-point dtypes of every (QLinear)MatMul: from the DequantizeLinear nodes
+    feeding a QDQ MatMul (``b_index`` 1) or the QLinearMatMul's own inputs (``b_index`` 5)."""
+    inits = {i.name: i.data_type for i in graph.initializer}
+    producer = {o: n for n in graph.node for o in n.output}
+    out = []
+    for n in graph.node:
+        if n.op_type == "MatMul":
+            a, b = (producer[i] for i in n.input)
+            out.append((inits[a.input[2]], inits[b.input[2]]))
+        elif n.op_type == "QLinearMatMul":
+            out.append((inits[n.input[2]], inits[n.input[b_index]]))
+    return out
+
+
+def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_custom, tmp_path):
+    """calibration.rewrites rule 4: every MatMul of the DFMs (alpha K and W2 F') gets a
+    uint8 left and an int8 right operand, the model asks ORT to keep int8 activations,
+    and with that the session's QLinearMatMul nodes are uint8 x int8 (without it ORT's
+    x86 optimiser turns the int8 activation operands back into uint8)."""
+    import onnxruntime as ort
+
+    from edge._kernels import kernels
+    from edge.runtime.session import MODEL_SESSION_CONFIG, create_session
+
+    u8, s8 = TensorProto.UINT8, TensorProto.INT8
+    qdq = _matmul_zero_point_types(onnx.load(str(int8_custom.path)).graph, 1)
+    assert len(qdq) == 10 and set(qdq) == {(u8, s8)}          # 2 per fusion point
+    meta = read_model_header(int8_custom.path).metadata
+    assert json.loads(meta[MODEL_SESSION_CONFIG]) == {"session.qdqisint8allowed": "1"}
+    assert create_session(int8_custom.path).get_session_options().get_session_config_entry(
+        "session.qdqisint8allowed") == "1"
+    kinds = {}
+    for flag in ("0", "1"):
+        so = ort.SessionOptions()
+        so.log_severity_level = 3
+        so.add_session_config_entry("session.qdqisint8allowed", flag)
+        so.optimized_model_filepath = str(tmp_path / f"opt{flag}.onnx")
+        so.register_custom_ops_library(str(kernels.custom_op_library()))
+        ort.InferenceSession(str(int8_custom.path), so, providers=["CPUExecutionProvider"])
+        kinds[flag] = sorted(_matmul_zero_point_types(
+            onnx.load(so.optimized_model_filepath).graph, 5))
+    # without the flag the W2 F' operand is uint8 again (the bank, folded to a weight, not)
+    assert kinds == {"0": [(u8, u8)] * 5 + [(u8, s8)] * 5, "1": [(u8, s8)] * 10}
+
+
 def test_calibration_table_names_graph_tensors_with_positive_ranges(int8_custom, custom):
     table = int8_custom.table
     assert {p.name for p in table.values()} == {

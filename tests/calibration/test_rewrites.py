@@ -1,4 +1,5 @@
-"""calibration/rewrites.py: the ConvTranspose rewrite is exact; the float rules pick their nodes."""
+"""calibration/rewrites.py: the ConvTranspose rewrite is exact; the float and signed rules pick
+their nodes."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import onnxruntime as ort
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
-from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes
+from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes, signed_operands
 from calibration.twin import dfm_nodes
 
 
@@ -80,3 +81,27 @@ def test_cpu_float_rules_on_the_smoke_model(custom):
     assert pools and all(producer[nodes[p].input[0]].op_type == "Add" for p in pools)
     kernels = [n for n in picked if nodes[n].op_type == "Conv"]
     assert sorted(kernels) == sorted(producer[d.input[1]].name for d in dfm_nodes(custom))
+
+
+def test_signed_operands_are_the_right_inputs_of_activation_matmuls():
+    """Rule 4: a MatMul's second input when it is no weight, followed back through a
+    Reshape whose input has no other use; a weight operand, and a reshaped tensor that
+    something else reads too, are left alone."""
+    f = TensorProto.FLOAT
+    inputs = [helper.make_tensor_value_info(n, f, s) for n, s in
+              (("a", [1, 4, 6]), ("x", [1, 6, 2, 3]), ("u", [1, 6, 6]))]
+    y = helper.make_tensor_value_info("y", f, [1, 4, 6])
+    inits = [numpy_helper.from_array(np.array([1, 6, 6], np.int64), "shape"),
+             numpy_helper.from_array(np.ones((6, 6), np.float32), "w")]
+    nodes = [
+        helper.make_node("Relu", ["x"], ["fx"], name="relu"),
+        helper.make_node("Reshape", ["fx", "shape"], ["flat"], name="flat"),
+        helper.make_node("MatMul", ["a", "flat"], ["m1"], name="m1"),      # both activations
+        helper.make_node("MatMul", ["m1", "w"], ["m2"], name="m2"),        # a weight: no
+        helper.make_node("Relu", ["u"], ["ru"], name="relu_u"),
+        helper.make_node("Reshape", ["ru", "shape"], ["ru2"], name="ru2"),
+        helper.make_node("MatMul", ["m2", "ru2"], ["m3"], name="m3"),
+        helper.make_node("Add", ["m3", "ru"], ["y"], name="add"),          # ru read twice
+    ]
+    model = helper.make_model(helper.make_graph(nodes, "g", inputs, [y], inits))
+    assert signed_operands(model) == ["flat", "fx", "ru2"]

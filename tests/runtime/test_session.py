@@ -138,3 +138,32 @@ def test_memory_settings_reach_the_session_options(tmp_path):
     # the default the session module documents (tools/bench_memory.py measured it)
     assert DEFAULT_MEMORY == SessionMemory(cpu_arena=True, mem_pattern=False, prepacking=True,
                                            env_arena=False, optimization="all")
+
+
+def test_a_models_own_session_config_is_applied_and_unknown_keys_refused(tmp_path):
+    """The ``ort_session_config`` metadata (written by the INT8 job) reaches the session
+    options; a key outside MODEL_SESSION_KEYS, or text that is no JSON object, is a
+    one-line InputError naming it."""
+    import json
+
+    import onnx
+
+    from edge.runtime.session import MODEL_SESSION_CONFIG
+    from export.external_data import save_model
+    from tests.helpers.toy_model import conv_chain_model
+
+    proto, _ = conv_chain_model(channels=4, layers=1)
+    cases = {"ok": json.dumps({"session.qdqisint8allowed": "1"}),
+             "unknown": json.dumps({"session.disable_prepacking": "1"}),
+             "bad": "[1, 2]"}
+    for name, text in cases.items():
+        model = onnx.ModelProto()
+        model.CopyFrom(proto)
+        onnx.helper.set_model_props(model, {MODEL_SESSION_CONFIG: text})
+        save_model(model, tmp_path / f"{name}.onnx")
+    opts = create_session(tmp_path / "ok.onnx").get_session_options()
+    assert opts.get_session_config_entry("session.qdqisint8allowed") == "1"
+    with pytest.raises(InputError, match="'session.disable_prepacking'.*edge-calibrate"):
+        create_session(tmp_path / "unknown.onnx")
+    with pytest.raises(InputError, match="not a JSON object"):
+        create_session(tmp_path / "bad.onnx")
