@@ -51,3 +51,14 @@ def test_full_frame_puts_a_cropped_mask_back_into_its_frame():
     assert full_frame(mask, None, 0) is mask
     with pytest.raises(ValueError, match="crop"):
         full_frame(np.zeros((2, 2), np.uint8), crop, 0)
+
+
+def test_class_map_is_numpys_argmax_with_ties_to_the_first_class():
+    rng = np.random.default_rng(3)
+    for k in (2, 3, 9):
+        # coarse values: many ties, which argmax gives to the first of the tied classes
+        scores = rng.integers(0, 4, (k, 17, 23)).astype(np.float32)
+        got = class_map(scores)
+        assert got.dtype == np.uint8 and got.shape == (17, 23)
+        np.testing.assert_array_equal(got, scores.argmax(axis=0))
+    assert class_map(np.zeros((3, 2, 2), np.float32)).max() == 0

@@ -57,3 +57,14 @@ def test_a_degraded_dt_falls_back_on_the_given_road_model():
     np.testing.assert_allclose(dt.tdisp[valid], expected[valid], atol=1e-3)
     assert np.all(dt.tdisp[~valid] == 0)
     assert dt.road_mask[valid].mean() > 0.9 and not dt.road_mask[40:46, 60:80].any()   # box top
+
+
+def test_normalise_rgb_is_the_per_channel_formula():
+    from edge.preprocess import normalise_rgb
+
+    rgb = np.random.default_rng(4).integers(0, 256, (7, 11, 3), dtype=np.uint8)
+    mean, std = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
+    got = normalise_rgb(rgb[:, 1:], mean, std)             # a non-contiguous view too
+    want = ((rgb[:, 1:] / 255.0 - np.array(mean)) / np.array(std)).transpose(2, 0, 1)
+    assert got.dtype == np.float32 and got.shape == (3, 7, 10) and got.flags.c_contiguous
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-6)
