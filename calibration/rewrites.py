@@ -3,7 +3,7 @@
 Measured on this project's DFM-RTFNet (``tools/bench_int8.py``): ORT CPU
 fuses ``DequantizeLinear -> Conv -> QuantizeLinear`` into ``QLinearConv``
 (VNNI int8 kernels) but has no integer ``ConvTranspose``, and runs a few
-ops much slower on uint8 than on float. Four measures, all optional
+ops much slower on uint8 than on float. Five measures, all optional
 (``Int8Options.cpu_speedups``; rule 4 ``Int8Options.signed_matmul``):
 
 1. **ConvTranspose k2 s2 -> 1x1 Conv + a 2x2 pixel shuffle** (exact). The
@@ -51,6 +51,17 @@ ops much slower on uint8 than on float. Four measures, all optional
    them back into uint8. E, RTFNet-50, 320x480: QLinearMatMul 17.7 -> 11.2
    ms per run, INT8 3-7 % faster (``tools/bench_int8.py --variants
    default,uint8-matmul``).
+5. **The DFM's output BatchNormalization folded into its kernel bank**
+   (exact up to rounding). ``BN(W2 F')`` with ``W2 = sum_m alpha_m K_m``
+   is ``diag(s) W2 F' + b`` (``s = gamma / sqrt(var + eps)``, ``b = beta -
+   mean s``) and ``diag(s) W2 = sum_m alpha_m diag(s) K_m``: each bank
+   kernel's rows are scaled by ``s`` and the BN becomes an ``Add`` of
+   ``b`` (per channel). ORT has no integer BatchNormalization, so the BN
+   ran float between a ``DequantizeLinear`` and a ``QuantizeLinear`` of the
+   whole fused tensor; the ``Add`` runs as ``QLinearAdd``. Matched on the
+   export's form: ``BN(Reshape(MatMul(Reshape(MatMul(alpha, Reshape(bank))),
+   F')))``, every intermediate used once, the bank an (M, C, C) initializer
+   (or the (M, C*C) one the exporter folds ``Reshape(bank)`` into).
 """
 
 from __future__ import annotations
@@ -61,7 +72,8 @@ import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
-__all__ = ["CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes", "signed_operands"]
+__all__ = ["CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes", "fold_mixture_norm",
+           "signed_operands"]
 
 
 @dataclasses.dataclass
@@ -247,3 +259,87 @@ def signed_operands(model: onnx.ModelProto) -> list[str]:
             picked.append(name)
             source = producer.get(name)
     return list(dict.fromkeys(picked))
+
+
+def _mixture_bank(bn: onnx.NodeProto, producer: dict[str, onnx.NodeProto],
+                  inits: dict[str, onnx.TensorProto], uses: dict[str, int]
+                  ) -> tuple[onnx.NodeProto, np.ndarray] | None:
+    """When ``bn`` normalises a DFM's ``W2 F'`` (rule 5's pattern, intermediates used
+    once): the node whose first input is the bank, and the bank as (M, C, C) weights
+    (the export's ``Reshape`` of the bank, or the mixing MatMul itself where the
+    exporter folded that Reshape into an (M, C*C) initializer); else None."""
+    name, node = bn.input[0], None
+    for op, index in (("Reshape", 0), ("MatMul", 0), ("Reshape", 0), ("MatMul", 1)):
+        node = producer.get(name)
+        if node is None or node.op_type != op or uses.get(name) != 1:
+            return None
+        name = node.input[index]
+    if name not in inits:                                  # the export's Reshape(bank)
+        node = producer.get(name)
+        if node is None or node.op_type != "Reshape" or uses.get(name) != 1:
+            return None
+        name = node.input[0]
+    if name not in inits or uses.get(name) != 1 or bn.input[1] not in inits:
+        return None
+    channels = numpy_helper.to_array(inits[bn.input[1]]).shape[0]
+    bank = numpy_helper.to_array(inits[name])
+    if bank.size % (channels * channels) or bank.shape[-1] not in (channels,
+                                                                   channels * channels):
+        return None
+    return node, bank.reshape(-1, channels, channels)
+
+
+def fold_mixture_norm(model: onnx.ModelProto) -> CpuRewrite:
+    """Fold each DFM's output BatchNormalization into its kernel bank (rule 5).
+
+    Returns:
+        :class:`CpuRewrite` (a copy); ``replaced`` maps each BN's name to (the bank's
+        new initializer, the ``Add`` node) names.
+    """
+    out = onnx.ModelProto()
+    out.CopyFrom(model)
+    graph = out.graph
+    inits = {i.name: i for i in graph.initializer}
+    producer = {o: n for n in graph.node for o in n.output}
+    uses: dict[str, int] = {}
+    for node in graph.node:
+        for name in node.input:
+            uses[name] = uses.get(name, 0) + 1
+    replaced: dict[str, tuple[str, str]] = {}
+    nodes: list[onnx.NodeProto] = []
+    for node in graph.node:
+        found = None
+        if (node.op_type == "BatchNormalization" and len(node.output) == 1
+                and not _attr(node, "training_mode", 0)
+                and all(i in inits for i in node.input[1:5])):
+            found = _mixture_bank(node, producer, inits, uses)
+        if found is None:
+            nodes.append(node)
+            continue
+        reader, bank = found
+        index = 0 if reader.op_type == "Reshape" else 1
+        gamma, beta, mean, var = (numpy_helper.to_array(inits[i]).astype(np.float64)
+                                  for i in node.input[1:5])
+        scale = gamma / np.sqrt(var + float(_attr(node, "epsilon", 1e-5)))
+        name = node.name or node.output[0]
+        shape = numpy_helper.to_array(inits[reader.input[index]]).shape
+        folded = f"{reader.input[index]}/norm_folded"
+        graph.initializer.append(numpy_helper.from_array(
+            (bank * scale[None, :, None]).astype(bank.dtype).reshape(shape), folded))
+        reader.input[index] = folded
+        bias = f"{name}/bias"
+        graph.initializer.append(numpy_helper.from_array(
+            (beta - mean * scale).astype(np.float32).reshape(1, -1, 1, 1), bias))
+        add = helper.make_node("Add", [node.input[0], bias], [node.output[0]],
+                               name=f"{name}/as_add")
+        nodes.append(add)
+        replaced[node.name] = (folded, add.name)
+    if not replaced:
+        return CpuRewrite(out, {})
+    del graph.node[:]
+    graph.node.extend(nodes)
+    used = {i for n in graph.node for i in n.input}
+    keep = [i for i in graph.initializer if i.name in used]
+    del graph.initializer[:]
+    graph.initializer.extend(keep)
+    return CpuRewrite(out, replaced)

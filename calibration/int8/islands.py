@@ -29,14 +29,19 @@ class WorkingGraph:
     Attributes:
         model: the input graph, rewritten with ``cpu_speedups`` (else the input itself).
         replaced: ConvTranspose node name -> (conv, last shuffle node) names of the rewrite.
-        speedups: ``{"convtranspose_to_shuffle": [...], "float_nodes": [...]}``
-            with ``cpu_speedups``, and ``"signed_operands": [...]`` with
+        speedups: ``{"convtranspose_to_shuffle": [...], "folded_norms": [...],
+            "float_nodes": [...]}`` with ``cpu_speedups``, and ``"signed_operands": [...]`` with
             ``signed_matmul`` (else empty).
     """
 
     model: Any
     replaced: dict[str, tuple[str, str]]
     speedups: dict[str, Any]
+
+    @property
+    def rewritten(self) -> bool:
+        """Whether :attr:`model` differs from the input graph (rules 1 and 5)."""
+        return bool(self.replaced or self.speedups.get("folded_norms"))
 
     @property
     def float_nodes(self) -> list[str]:
@@ -51,16 +56,23 @@ class WorkingGraph:
 
 def working_graph(proto: Any, opts: Int8Options) -> WorkingGraph:
     """``proto`` with the CPU measures of :mod:`calibration.rewrites` when ``cpu_speedups``
-    (rule 4's operands with ``signed_matmul``; ConvTranspose rewrites keep tensor names)."""
-    from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes, signed_operands
+    (rule 4's operands with ``signed_matmul``; rules 1 and 5 keep the tensor names)."""
+    from calibration.rewrites import (
+        convtranspose_to_shuffle,
+        cpu_float_nodes,
+        fold_mixture_norm,
+        signed_operands,
+    )
 
     signed = {"signed_operands": signed_operands(proto)} if opts.signed_matmul else {}
     if not opts.cpu_speedups:
         return WorkingGraph(proto, {}, signed)
     rewrite = convtranspose_to_shuffle(proto)
-    return WorkingGraph(rewrite.model, rewrite.replaced,
+    folded = fold_mixture_norm(rewrite.model)
+    return WorkingGraph(folded.model, rewrite.replaced,
                         {"convtranspose_to_shuffle": sorted(rewrite.replaced),
-                         "float_nodes": cpu_float_nodes(rewrite.model), **signed})
+                         "folded_norms": sorted(folded.replaced),
+                         "float_nodes": cpu_float_nodes(folded.model), **signed})
 
 
 def exclusion_levels(graph: WorkingGraph, exclude: Sequence[str]

@@ -172,7 +172,7 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
     from calibration.twin import dfm_nodes, standard_twin
 
     work, source = graph.model, model
-    if graph.replaced:
+    if graph.rewritten:
         source = workdir / "fp32.onnx"
         onnx.save(work, str(source), save_as_external_data=large)
     twin = standard_twin(work)

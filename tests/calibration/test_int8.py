@@ -83,6 +83,10 @@ def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
         assert consumers and consumers <= {"QuantizeLinear", "Reshape"}
     assert meta["precision"] == "int8" and meta["form"] == "custom"
     assert info["method"] == "minmax" and info["calibrated_on"] == "standard-op twin"
+    # rule 5: each DFM's output BN folded into its bank, so none is left between DQ and Q
+    assert len(info["cpu_speedups"]["folded_norms"]) == 5
+    assert not any(n.op_type == "BatchNormalization" and n.name in
+                   info["cpu_speedups"]["folded_norms"] for n in model.graph.node)
     assert int8_custom.form == "custom"
 
 

@@ -105,3 +105,27 @@ def test_signed_operands_are_the_right_inputs_of_activation_matmuls():
     ]
     model = helper.make_model(helper.make_graph(nodes, "g", inputs, [y], inits))
     assert signed_operands(model) == ["flat", "fx", "ru2"]
+
+
+def test_folding_the_dfm_norms_into_the_banks_is_exact_on_the_smoke_model(
+        custom, smoke_model, tmp_path):
+    """Rule 5 on the trained smoke model (setup E: five DFMs): every fusion's output BN
+    becomes an Add, and the logits stay those of the export."""
+    from calibration.rewrites import fold_mixture_norm
+    from edge.runtime import OrtRunner
+
+    result = fold_mixture_norm(custom)
+    norms = [n for n in custom.graph.node if n.op_type == "BatchNormalization"
+             and n.name in result.replaced]
+    assert len(norms) == 5 == len(dfm_nodes(custom))
+    ops = [n.op_type for n in result.model.graph.node]
+    assert ops.count("BatchNormalization") == sum(
+        n.op_type == "BatchNormalization" for n in custom.graph.node) - 5
+    assert not fold_mixture_norm(result.model).replaced              # nothing left to fold
+    onnx.save(result.model, str(tmp_path / "folded.onnx"))
+    ref, got = OrtRunner(smoke_model.onnx), OrtRunner(tmp_path / "folded.onnx")
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        feed = {s.name: rng.standard_normal(s.shape).astype(np.float32) for s in ref.inputs}
+        a, b = ref.infer(feed)["logits"], got.infer(feed)["logits"]
+        assert np.max(np.abs(a - b)) <= 1e-4 * max(1.0, float(np.max(np.abs(a))))
