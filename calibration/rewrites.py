@@ -34,7 +34,10 @@ ops much slower on uint8 than on float. Five measures, all optional
    per-pixel kernels W1, C*K*K / (C/G) channels at the fusion resolution)
    feeds the float ``dfm`` node directly, so quantising it only adds a
    ``DequantizeLinear`` of the largest tensor of the fusion; in float the
-   kernels also keep their full precision.
+   kernels also keep their full precision. Measured against quantising it
+   (E, RTFNet-50, 320x480, two round-robin runs of 10 and 16 rounds, 2026-12-21):
+   INT8 speed-up over FP32 3.23 vs 3.42x and 3.28 vs 3.18x (median; the host's
+   noise), smoke-model mIoU -0.21 vs -0.25: kept.
 4. **A MatMul's second operand quantised signed** when it is not a weight
    (the DFM's ``W2 F'`` and ``alpha K``, whose right operands are the
    reshaped ``dfm`` output and bank): ORT's x86 integer GEMM (MLAS) has
