@@ -85,7 +85,9 @@ class CpuRewrite:
 
     Attributes:
         model: the rewritten model (a copy).
-        replaced: ConvTranspose node name -> (conv node, last shuffle node) names.
+        replaced: the replaced node's name -> the names of what replaced it (rule 1:
+            ConvTranspose -> (conv node, last shuffle node); rule 5: BatchNormalization
+            -> (folded bank initializer, Add node)).
     """
 
     model: onnx.ModelProto
@@ -268,9 +270,9 @@ def _mixture_bank(bn: onnx.NodeProto, producer: dict[str, onnx.NodeProto],
                   inits: dict[str, onnx.TensorProto], uses: dict[str, int]
                   ) -> tuple[onnx.NodeProto, np.ndarray] | None:
     """When ``bn`` normalises a DFM's ``W2 F'`` (rule 5's pattern, intermediates used
-    once): the node whose first input is the bank, and the bank as (M, C, C) weights
-    (the export's ``Reshape`` of the bank, or the mixing MatMul itself where the
-    exporter folded that Reshape into an (M, C*C) initializer); else None."""
+    once): the node that reads the bank initializer (the export's ``Reshape`` of it,
+    input 0, or the mixing MatMul itself, input 1, where the exporter folded that
+    Reshape into an (M, C*C) initializer) and the bank as (M, C, C) weights; else None."""
     name, node = bn.input[0], None
     for op, index in (("Reshape", 0), ("MatMul", 0), ("Reshape", 0), ("MatMul", 1)):
         node = producer.get(name)
