@@ -48,10 +48,11 @@ the halo around each anomaly), where it never had a label. Its recall on the lab
 pixels (0.72 at weight 1) stays under theirs (0.78): it learns their systematic misses,
 the low bases and flat anomalies the geometry cannot tell from the road.
 
-Five more levers on the 64 drives in one folder (2026-12-21, retrained over a kept
+Six more levers on the 64 drives in one folder (2026-12-21, retrained over a kept
 ``--work``; every pixel / the labels' pixels; that run's default 0.502 / 0.651):
-``--margin 0`` (89 % labelled; the labels 0.717 on their pixels) 0.463 / 0.635; the road
-beyond the sure range labelled drivable instead of 255 (a trial rule in
+``--margin 0`` (89 % labelled; the labels 0.717 on their pixels) 0.463 / 0.635;
+``--border 0`` (the drivable pixels beside each anomaly labelled; 90 %, the labels 0.728)
+0.475 / 0.673; the road beyond the sure range labelled drivable instead of 255 (a trial rule in
 ``edge/geometry/labels.py``, not kept: 93 % labelled, the labels 0.706) 0.484 / 0.601,
 anomaly precision 0.60 -> 0.69, drivable IoU 0.921 -> 0.931; ``--epochs 24`` (4x the
 budget, the learning rate annealed to 0.0005, training loss 0.022) 0.433 / 0.623, its false
