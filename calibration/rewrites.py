@@ -101,6 +101,25 @@ def _attr(node: onnx.NodeProto, name: str, default: object) -> object:
     return default
 
 
+def _set_nodes(graph: onnx.GraphProto, nodes: list[onnx.NodeProto]) -> None:
+    """Give ``graph`` these nodes and drop the initializers no node reads any more."""
+    del graph.node[:]
+    graph.node.extend(nodes)
+    used = {i for n in graph.node for i in n.input}
+    keep = [i for i in graph.initializer if i.name in used]
+    del graph.initializer[:]
+    graph.initializer.extend(keep)
+
+
+def _use_counts(graph: onnx.GraphProto) -> dict[str, int]:
+    """Tensor name -> how many node inputs read it."""
+    uses: dict[str, int] = {}
+    for node in graph.node:
+        for name in node.input:
+            uses[name] = uses.get(name, 0) + 1
+    return uses
+
+
 def _is_k2s2(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto]) -> bool:
     if node.op_type != "ConvTranspose" or node.input[1] not in inits:
         return False
@@ -207,15 +226,9 @@ def convtranspose_to_shuffle(model: onnx.ModelProto, *, nhwc: bool = True) -> Cp
                                         name=f"{name}/depth_to_space", blocksize=2, mode="CRD")]
         nodes += [conv, *shuffle]
         replaced[node.name] = (conv.name, shuffle[-1].name)
-    if not replaced:
-        return CpuRewrite(out, {})
-    del graph.node[:]
-    graph.node.extend(nodes)
-    graph.initializer.extend(new_inits)
-    used = {i for n in graph.node for i in n.input}
-    keep = [i for i in graph.initializer if i.name in used]
-    del graph.initializer[:]
-    graph.initializer.extend(keep)
+    if replaced:
+        graph.initializer.extend(new_inits)
+        _set_nodes(graph, nodes)
     return CpuRewrite(out, replaced)
 
 
@@ -247,10 +260,7 @@ def signed_operands(model: onnx.ModelProto) -> list[str]:
     """
     inits = {i.name for i in model.graph.initializer}
     producer = {o: n for n in model.graph.node for o in n.output}
-    uses: dict[str, int] = {}
-    for node in model.graph.node:
-        for name in node.input:
-            uses[name] = uses.get(name, 0) + 1
+    uses = _use_counts(model.graph)
     picked: list[str] = []
     for node in model.graph.node:
         if node.op_type != "MatMul" or node.input[1] in inits:
@@ -306,10 +316,7 @@ def fold_mixture_norm(model: onnx.ModelProto) -> CpuRewrite:
     graph = out.graph
     inits = {i.name: i for i in graph.initializer}
     producer = {o: n for n in graph.node for o in n.output}
-    uses: dict[str, int] = {}
-    for node in graph.node:
-        for name in node.input:
-            uses[name] = uses.get(name, 0) + 1
+    uses = _use_counts(graph)
     replaced: dict[str, tuple[str, str]] = {}
     nodes: list[onnx.NodeProto] = []
     for node in graph.node:
@@ -339,12 +346,6 @@ def fold_mixture_norm(model: onnx.ModelProto) -> CpuRewrite:
                                name=f"{name}/as_add")
         nodes.append(add)
         replaced[node.name] = (folded, add.name)
-    if not replaced:
-        return CpuRewrite(out, {})
-    del graph.node[:]
-    graph.node.extend(nodes)
-    used = {i for n in graph.node for i in n.input}
-    keep = [i for i in graph.initializer if i.name in used]
-    del graph.initializer[:]
-    graph.initializer.extend(keep)
+    if replaced:
+        _set_nodes(graph, nodes)
     return CpuRewrite(out, replaced)
