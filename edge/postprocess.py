@@ -48,7 +48,8 @@ def class_map(probs: np.ndarray) -> np.ndarray:
     The first class wins a tie, as ``np.argmax``; a NaN never wins. One running
     maximum over the K planes: ``argmax(axis=0)`` of a (K, H, W) array walks K
     strided values per pixel and took 5.0 ms at 3 x 320 x 480 against 0.23 ms
-    here (one thread), a quarter of the geometry stage's CPU time per frame.
+    here (one thread): the inference stage's post-processing, on top of the
+    geometry stage's ~20 ms of CPU per frame.
     """
     best = probs[0]
     ids = np.zeros(probs.shape[1:], np.uint8)
