@@ -53,7 +53,9 @@ ops much slower on uint8 than on float. Five measures, all optional
    activations (``edge.runtime.session``), else its x86 optimiser turns
    them back into uint8. E, RTFNet-50, 320x480: QLinearMatMul 17.7 -> 11.2
    ms per run, INT8 3-7 % faster (``tools/bench_int8.py --variants
-   default,uint8-matmul``).
+   default,uint8-matmul``). Off with 7-bit weights (``reduce_range``, the
+   default on x86 without VNNI, whose uint8 x int8 pair sums saturate
+   int16: ORT takes no 7-bit range for an activation).
 5. **The DFM's output BatchNormalization folded into its kernel bank**
    (exact up to rounding). ``BN(W2 F')`` with ``W2 = sum_m alpha_m K_m``
    is ``diag(s) W2 F' + b`` (``s = gamma / sqrt(var + eps)``, ``b = beta -

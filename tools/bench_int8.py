@@ -45,7 +45,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 #: name -> Int8Options overrides
 VARIANTS: dict[str, dict] = {
-    "default": {},                          # u8 act, s8 per-channel weights, CPU speed-ups
+    "default": {},                          # u8 act, s8 per-channel weights, CPU speed-ups;
+                                            # 7-bit weights on x86 without VNNI
+    "full-range": {"reduce_range": False},  # 8-bit weights everywhere (the default on VNNI)
     "no-speedups": {"cpu_speedups": False},  # the same without calibration.rewrites
     "uint8-matmul": {"signed_matmul": False},  # without its rule 4 (uint8 x uint8 MatMuls)
     "s8s8": {"activation_type": "int8", "symmetric_activations": True},

@@ -55,7 +55,11 @@ class Int8Options:
             target's (cpu: uint8, tensorrt: int8).
         symmetric_activations: symmetric activation ranges (zero point 0); None
             = the target's (cpu: False, tensorrt: True).
-        reduce_range: 7-bit weights (for CPUs without VNNI).
+        reduce_range: 7-bit weights; None = on where this CPU's uint8 x int8
+            products can saturate (x86 without VNNI,
+            :func:`edge.profile.environment.int8_pairs_saturate`) for the cpu
+            target, off elsewhere. Calibrate on the CPU the model will run on,
+            or set it for that CPU.
         percentile: the percentile of the ``percentile`` method.
         exclude: node names and keywords (``first``, ``last``,
             ``generators``) kept float, or ``("auto",)``.
@@ -85,7 +89,7 @@ class Int8Options:
     per_channel: bool = True
     activation_type: str | None = None
     symmetric_activations: bool | None = None
-    reduce_range: bool = False
+    reduce_range: bool | None = None
     percentile: float = 99.999
     exclude: tuple[str, ...] = ("auto",)
     min_agreement: float = 0.98
@@ -104,6 +108,10 @@ class Int8Options:
                             ("symmetric_activations", trt), ("cpu_speedups", not trt)):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
+        if self.reduce_range is None:
+            from edge.profile.environment import int8_pairs_saturate
+
+            object.__setattr__(self, "reduce_range", not trt and int8_pairs_saturate())
         if self.signed_matmul is None:
             object.__setattr__(self, "signed_matmul", self.cpu_speedups)
         if trt and (self.activation_type != "int8" or not self.symmetric_activations

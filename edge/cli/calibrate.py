@@ -169,8 +169,9 @@ def _add_int8(sub: Any) -> None:
                    help="activation type (default: uint8 for cpu, int8 for tensorrt)")
     p.add_argument("--symmetric-activations", action="store_true", default=None,
                    help="symmetric activation ranges (zero point 0; always for tensorrt)")
-    p.add_argument("--reduce-range", action="store_true",
-                   help="7-bit weights (CPUs without VNNI)")
+    p.add_argument("--reduce-range", action=argparse.BooleanOptionalAction, default=None,
+                   help="7-bit weights (default: on where this CPU is x86 without VNNI, whose "
+                        "uint8 x int8 products can saturate; off elsewhere)")
     p.add_argument("--per-tensor", action="store_true",
                    help="one weight scale per tensor instead of per output channel")
     p.add_argument("--checkpoint", help="checkpoint of the model, for the FP16 row")

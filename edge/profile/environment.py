@@ -10,10 +10,16 @@ import platform
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cpu_isa", "cpu_model", "describe_environment", "load_average", "usable_cores"]
+__all__ = ["cpu_isa", "cpu_model", "describe_environment", "int8_pairs_saturate", "load_average",
+           "usable_cores"]
 
 #: The x86 vector ISA flags that decide the CPU kernels ONNX Runtime and numba pick.
 ISA_FLAGS = frozenset({"avx2", "avx512f", "avx512_vnni", "avx_vnni", "amx_int8"})
+
+#: The flags of an x86 int8 dot product that accumulates uint8 x int8 in int32 (VNNI).
+VNNI_FLAGS = frozenset({"avx512_vnni", "avx_vnni", "amx_int8"})
+
+_X86 = frozenset({"x86_64", "amd64", "i386", "i686", "x86"})
 
 
 def cpu_model() -> str:
@@ -39,6 +45,30 @@ def cpu_isa() -> list[str]:
         if line.startswith("flags"):
             return sorted(set(line.split(":", 1)[1].split()) & ISA_FLAGS)
     return []
+
+
+def int8_pairs_saturate(machine: str | None = None, isa: list[str] | None = None) -> bool:
+    """Whether ONNX Runtime's uint8 x int8 kernels may saturate on this CPU.
+
+    On x86 without VNNI (AVX2 only) MLAS multiplies uint8 by int8 with
+    ``vpmaddubsw``, which adds each pair of products in int16: 2 x 255 x 127
+    = 64770 overflows it, and the sum saturates at 32767. ONNX Runtime's
+    quantisation guide gives 7-bit weights (``reduce_range``) as the remedy.
+    VNNI (``vpdpbusd``) accumulates in int32; ARM's dot products as well.
+    Measured on an AVX2-only AMD EPYC (2026-12-23): the smoke model lost 1.09
+    mIoU with 8-bit weights, 0.31 with 7-bit ones.
+
+    Args:
+        machine: ``platform.machine()`` (None: this one).
+        isa: :func:`cpu_isa` flags (None: this CPU's).
+
+    Returns:
+        True on an x86 CPU whose flags are known and hold no VNNI flag; False
+        elsewhere (VNNI, ARM, or flags unknown: not Linux).
+    """
+    machine = (platform.machine() if machine is None else machine).lower()
+    flags = cpu_isa() if isa is None else isa
+    return machine in _X86 and bool(flags) and not (set(flags) & VNNI_FLAGS)
 
 
 def usable_cores() -> int:

@@ -35,11 +35,19 @@ MatMul operand as int8 (rule 4 of :mod:`calibration.rewrites`): without it
 ORT's x86 graph optimiser converts every int8 activation back to uint8 (its
 ``QDQS8ToU8Transformer``) and the MatMul runs on the slow uint8 x uint8
 kernel again.
+
+An INT8 model whose ``quantization`` metadata records 8-bit weights
+(``reduce_range`` false) logs one warning when it runs on ORT's CPU kernels
+of an x86 CPU without VNNI, where its uint8 x int8 products can saturate
+(:func:`edge.profile.environment.int8_pairs_saturate`): calibrated on a VNNI
+machine and deployed on an older one, it would lose accuracy silently.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import logging
 import os
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -169,10 +177,29 @@ def _thread_options(options: Any, threads: int | None, spinning: bool,
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
 
 
+log = logging.getLogger(__name__)
+
+
+def _warn_saturation(header: Any, resolved: ResolvedProviders) -> None:
+    """Log a warning where an INT8 model with 8-bit weights runs on CPU kernels that can
+    saturate (x86 without VNNI: :func:`edge.profile.environment.int8_pairs_saturate`)."""
+    from edge.profile.environment import int8_pairs_saturate
+
+    try:
+        info = json.loads(header.metadata.get("quantization") or "{}")
+    except ValueError:
+        return
+    if (isinstance(info, dict) and info.get("reduce_range") is False
+            and info.get("target") == "cpu" and resolved.providers[0] == "CPUExecutionProvider"
+            and int8_pairs_saturate()):
+        log.warning("%s has 8-bit INT8 weights, and this CPU has no VNNI: ONNX Runtime's "
+                    "uint8 x int8 products can saturate here (the smoke model lost 1.1 mIoU "
+                    "instead of 0.3); re-calibrate on this CPU (edge-calibrate int8 picks "
+                    "--reduce-range here)", header.path.name)
+
+
 def _model_config(options: Any, header: Any) -> None:
     """The model's own session config entries (:data:`MODEL_SESSION_CONFIG`) on ``options``."""
-    import json
-
     text = header.metadata.get(MODEL_SESSION_CONFIG)
     if not text:
         return
@@ -248,6 +275,7 @@ def create_session(model_path: str | os.PathLike[str], *,
         resolved = resolve_providers(providers, fp16=fp16, int8_table=int8_table,
                                      engine_cache=engine_cache, timing_cache=timing_cache,
                                      device_id=device_id)
+    _warn_saturation(header, resolved)
     if header.uses_dfm_domain:
         options.register_custom_ops_library(str(_dfm_library(header.path, resolved, build)))
     try:

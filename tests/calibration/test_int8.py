@@ -31,6 +31,18 @@ def int8_custom(smoke_model, tmp_path_factory):
                          eval_data=smoke_model.test_dir, checkpoint=smoke_model.checkpoint)
 
 
+@pytest.fixture(scope="module")
+def int8_full_range(int8_custom, smoke_model, tmp_path_factory):
+    """An INT8 job with 8-bit weights, where rule 4 applies: the default job itself where
+    this CPU's products do not saturate (VNNI, ARM), else one with ``reduce_range=False``."""
+    info = json.loads(read_model_header(int8_custom.path).metadata["quantization"])
+    if not info["reduce_range"]:
+        return int8_custom
+    out = tmp_path_factory.mktemp("int8_full") / "smoke.int8.onnx"
+    opts = Int8Options(frames=4, threads=2, latency_iters=0, fp16=False, reduce_range=False)
+    return quantize_int8(smoke_model.onnx, smoke_model.train_dir, out, opts)
+
+
 def _feed(runner: OrtRunner, seed: int = 0) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(seed)
     return {s.name: rng.standard_normal(s.shape).astype(np.float32) for s in runner.inputs}
@@ -127,7 +139,7 @@ def _matmul_zero_point_types(graph: onnx.GraphProto, b_index: int) -> list[tuple
     return out
 
 
-def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_custom, tmp_path):
+def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_full_range, tmp_path):
     """calibration.rewrites rule 4: every MatMul of the DFMs (alpha K and W2 F') gets a
     uint8 left and an int8 right operand, the model asks ORT to keep int8 activations,
     and with that the session's QLinearMatMul nodes are uint8 x int8 (without it ORT's
@@ -138,11 +150,11 @@ def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_custom, tmp_pa
     from edge.runtime.session import MODEL_SESSION_CONFIG, create_session
 
     u8, s8 = TensorProto.UINT8, TensorProto.INT8
-    qdq = _matmul_zero_point_types(onnx.load(str(int8_custom.path)).graph, 1)
+    qdq = _matmul_zero_point_types(onnx.load(str(int8_full_range.path)).graph, 1)
     assert len(qdq) == 10 and set(qdq) == {(u8, s8)}          # 2 per fusion point
-    meta = read_model_header(int8_custom.path).metadata
+    meta = read_model_header(int8_full_range.path).metadata
     assert json.loads(meta[MODEL_SESSION_CONFIG]) == {"session.qdqisint8allowed": "1"}
-    assert create_session(int8_custom.path).get_session_options().get_session_config_entry(
+    assert create_session(int8_full_range.path).get_session_options().get_session_config_entry(
         "session.qdqisint8allowed") == "1"
     kinds = {}
     for flag in ("0", "1"):
@@ -151,7 +163,7 @@ def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_custom, tmp_pa
         so.add_session_config_entry("session.qdqisint8allowed", flag)
         so.optimized_model_filepath = str(tmp_path / f"opt{flag}.onnx")
         so.register_custom_ops_library(str(kernels.custom_op_library()))
-        ort.InferenceSession(str(int8_custom.path), so, providers=["CPUExecutionProvider"])
+        ort.InferenceSession(str(int8_full_range.path), so, providers=["CPUExecutionProvider"])
         kinds[flag] = sorted(_matmul_zero_point_types(
             onnx.load(so.optimized_model_filepath).graph, 5))
     # without the flag the W2 F' operand is uint8 again (the bank, folded to a weight, not)
@@ -309,8 +321,46 @@ def test_tensorrt_target_has_only_int8_zero_points_of_0_and_passes_check_trt(
     assert read_model_header(out).uses_dfm_domain and res.table["cache"].is_file()
     assert res.agreement > 0.9
     # the cpu target keeps today's defaults; tensorrt refuses asymmetric activations
+    from edge.profile.environment import int8_pairs_saturate
+
+    assert Int8Options().reduce_range is int8_pairs_saturate()
     cpu = Int8Options()
     assert (cpu.target, cpu.activation_type, cpu.symmetric_activations, cpu.cpu_speedups) == \
         ("cpu", "uint8", False, True)
     with pytest.raises(ConfigError, match="--target tensorrt needs int8 symmetric"):
         Int8Options(target="tensorrt", activation_type="uint8")
+
+
+def test_reduce_range_defaults_to_the_cpus_saturation(monkeypatch):
+    """7-bit weights by default exactly where uint8 x int8 products can saturate (x86
+    without VNNI); never for TensorRT; an explicit choice stands."""
+    import edge.profile.environment as env
+
+    assert env.int8_pairs_saturate("x86_64", ["avx2"])
+    assert not env.int8_pairs_saturate("x86_64", ["avx2", "avx512f", "avx512_vnni"])
+    assert not env.int8_pairs_saturate("x86_64", ["avx2", "avx_vnni"])
+    assert not env.int8_pairs_saturate("aarch64", [])
+    assert not env.int8_pairs_saturate("x86_64", [])          # flags unknown (not Linux)
+    for saturates in (True, False):
+        monkeypatch.setattr(env, "int8_pairs_saturate", lambda s=saturates: s)
+        assert Int8Options().reduce_range is saturates
+        assert Int8Options(reduce_range=not saturates).reduce_range is (not saturates)
+        assert Int8Options(target="tensorrt").reduce_range is False
+
+
+def test_session_warns_where_8bit_weights_can_saturate(int8_full_range, monkeypatch, caplog):
+    """An INT8 model with 8-bit weights on a CPU without VNNI gets one warning naming the
+    fix; on a CPU whose products do not saturate, none."""
+    import logging
+
+    import edge.profile.environment as env
+    from edge.runtime.session import create_session
+
+    for saturates in (True, False):
+        monkeypatch.setattr(env, "int8_pairs_saturate", lambda s=saturates: s)
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="edge.runtime.session"):
+            create_session(int8_full_range.path, providers=["cpu"])
+        warned = [r.getMessage() for r in caplog.records if "can saturate" in r.getMessage()]
+        assert len(warned) == int(saturates)
+        assert all("--reduce-range" in w for w in warned)

@@ -110,7 +110,7 @@ def test_int8_end_to_end(smoke_model, tmp_path, capsys):
     out = tmp_path / "smoke.int8.onnx"
     code = main(["int8", str(smoke_model.onnx), "--data", str(smoke_model.val_dir),
                  "--frames", "8", "--eval-frames", "6", "--no-fp16", "--latency-iters", "1",
-                 "--method", "entropy",
+                 "--method", "entropy", "--no-reduce-range",
                  "--exclude", "none", "--threads", "2", "-o", str(out), "--no-progress",
                  "--json"])
     assert code == 0
@@ -123,6 +123,7 @@ def test_int8_end_to_end(smoke_model, tmp_path, capsys):
     assert (tmp_path / "smoke.int8.report.md").read_text().startswith("# INT8 report")
     options = json.loads((tmp_path / "smoke.int8.options.json").read_text())
     assert options["options"]["method"] == "entropy" and options["form"] == "custom"
+    assert options["options"]["reduce_range"] is False        # --no-reduce-range
     # the resolved config names the inputs: the model and the calibration data set
     assert options["model"] == str(smoke_model.onnx)
     assert options["data"] == str(smoke_model.val_dir)
