@@ -64,6 +64,20 @@ keeping the geometry class (255 on holes only, a trial rule: the labels 0.603 on
 curve: the default model's best every-pixel IoU is 0.531 (offset -1, precision 0.73), on
 the labels' pixels 0.667 (-0.5); the ground-truth model's 0.684.
 
+The default again (2026-12-23, an AVX2-only EPYC; a scratch decomposition over ``--work``):
+the labels 0.736 on their 88 %; model on geometry labels 0.430 / 0.596, on ground truth
+0.630 / 0.706. So at this budget even a model trained on ground truth does not beat the
+labels on their own pixels; at 256 x 320 it does (0.847). The geometry-label model finds
+more of the anomalies than its labels: 76 k true anomaly pixels against their 60 k, some
+of them far ones the labels leave at 255. But it paints 25.9 k false anomaly pixels where
+its labels say drivable (the ground-truth model 7.2 k) and 49.6 k on ignored pixels
+(18.9 k). 69 % of those lie within 12 px of a true anomaly: blobs fatter than the objects,
+whose outline no label bounds. The rest lie at the image's side edges and on the far road.
+The two levers that tightened them, together (``--border 0 --set class_weights=[1,1,1]``,
+retrained over the same ``--work``): 0.496 on every pixel, 0.651 on the default labels'
+pixels, 0.628 against its own labels' 0.728. Its false anomaly pixels fell from 81.6 k to
+22.2 k, and its true ones from 76 k to 58 k: a precision for recall trade, not a fix.
+
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
