@@ -129,7 +129,10 @@ def probe_models() -> dict[str, tuple[Any, dict[str, np.ndarray], int, int]]:
 
     Weights and inputs are seeded random values (the time of these kernels does
     not depend on the values); zero points are fixed so the int8 results are
-    exact integers a test can check.
+    exact integers a test can check. The int8 weights take 7 bits (-64..63),
+    so the results are exact on x86 without VNNI as well, where the kernels add
+    pairs of uint8 x int8 products in int16
+    (:func:`edge.profile.environment.int8_pairs_saturate`).
     """
     import onnx
     from onnx import TensorProto, helper, numpy_helper
@@ -162,7 +165,7 @@ def probe_models() -> dict[str, tuple[Any, dict[str, np.ndarray], int, int]]:
     out["int8_matmul"] = (
         model([helper.make_node("MatMulInteger", ["A", "B", "az", "bz"], ["Y"])],
               [vi("A", TensorProto.UINT8, (m, k))], [vi("Y", TensorProto.INT32, (m, n))],
-              [init("B", rng.integers(-127, 128, (k, n), dtype=np.int8)),
+              [init("B", rng.integers(-64, 64, (k, n), dtype=np.int8)),
                init("az", np.array(128, np.uint8)), init("bz", np.array(0, np.int8))]),
         {"A": rng.integers(0, 256, (m, k), dtype=np.uint8)}, gemm_macs, 0)
     out["fp32_conv"] = (
@@ -175,7 +178,7 @@ def probe_models() -> dict[str, tuple[Any, dict[str, np.ndarray], int, int]]:
                                 ["Y"], pads=[1, 1, 1, 1])],
               [vi("X", TensorProto.UINT8, x_shape)], [vi("Y", TensorProto.UINT8, x_shape)],
               [init("xs", np.array(0.02, np.float32)), init("xz", np.array(128, np.uint8)),
-               init("W", rng.integers(-127, 128, (c, c, 3, 3), dtype=np.int8)),
+               init("W", rng.integers(-64, 64, (c, c, 3, 3), dtype=np.int8)),
                init("ws", np.full(c, 0.01, np.float32)), init("wz", np.zeros(c, np.int8)),
                init("ys", np.array(0.5, np.float32)), init("yz", np.array(128, np.uint8))]),
         {"X": rng.integers(0, 256, (1, c, h, w), dtype=np.uint8)}, conv_macs, 0)

@@ -63,6 +63,8 @@ __all__ = ["DEFAULT_MEMORY", "MODEL_SESSION_CONFIG", "MODEL_SESSION_KEYS",
            "PREFERRED_PROVIDERS", "SessionMemory", "available_providers", "create_session",
            "select_providers"]
 
+log = logging.getLogger(__name__)
+
 _OPT_LEVELS = ("disable", "basic", "extended", "all")
 #: Metadata key of the ORT session config entries a model asks for (a JSON object).
 MODEL_SESSION_CONFIG = "ort_session_config"
@@ -175,9 +177,6 @@ def _thread_options(options: Any, threads: int | None, spinning: bool,
         options.profile_file_prefix = profile_prefix
     if not spinning:
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-
-
-log = logging.getLogger(__name__)
 
 
 def _warn_saturation(header: Any, resolved: ResolvedProviders) -> None:
