@@ -50,24 +50,20 @@ def test_int8_gemm_probe_is_exact_against_numpy(probes):
     np.testing.assert_array_equal(got[:64], a @ b.astype(np.int64))
 
 
-def test_saturation_predicate_is_what_ort_does_here():
-    """int8_pairs_saturate() tells ORT's real uint8 x int8 GEMM on this CPU: with full-range
-    values its sums are exact with VNNI (or on ARM) and saturated without it on x86."""
-    from onnx import TensorProto, helper, numpy_helper
+def test_saturation_predicate_is_what_ort_does_here(probes):
+    """int8_pairs_saturate() tells ORT's real uint8 x int8 GEMM on this CPU: the GEMM probe
+    with full-range weights is exact with VNNI (or on ARM) and saturated without it on x86."""
+    import onnx
 
     from edge.profile.environment import int8_pairs_saturate
 
-    rng = np.random.default_rng(1)
-    a = rng.integers(0, 256, (64, 256), dtype=np.uint8)
-    b = rng.integers(-128, 128, (256, 64), dtype=np.int8)
-    graph = helper.make_graph(
-        [helper.make_node("MatMulInteger", ["A", "B"], ["Y"])], "sat",
-        [helper.make_tensor_value_info("A", TensorProto.UINT8, [64, 256])],
-        [helper.make_tensor_value_info("Y", TensorProto.INT32, [64, 64])],
-        [numpy_helper.from_array(b, "B")])
-    proto = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    proto.ir_version = 8
-    exact = np.array_equal(_run(proto, {"A": a}), a.astype(np.int64) @ b.astype(np.int64))
+    proto, feed, _, _ = probes["int8_matmul"]
+    proto = onnx.ModelProto.FromString(proto.SerializeToString())
+    b = np.random.default_rng(1).integers(-128, 128, GEMM_SHAPE[1:], dtype=np.int8)
+    init = next(i for i in proto.graph.initializer if i.name == "B")
+    init.CopyFrom(onnx.numpy_helper.from_array(b, "B"))
+    a = feed["A"][:64].astype(np.int64) - 128
+    exact = np.array_equal(_run(proto, feed)[:64], a @ b.astype(np.int64))
     assert exact is not int8_pairs_saturate()
 
 
