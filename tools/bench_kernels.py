@@ -106,14 +106,18 @@ def bench_size(height: int, width: int, runs: int, ref_runs: int) -> list[tuple]
     normals = kernels.surface_normals(d, intr, device="cpu")
     p = (intr.fx, intr.fy, intr.cx, intr.cy)
     passes = dt.iterations + 1
+    samples = T._sample(d, 1.0, opts.n_bins, 256.0, 2)[1:]     # what stage 1 keeps
+    h, w = d.shape
     rows = [
-        ("v-disparity, stride 2", lambda: T._vdisparity(d, 1.0, opts.n_bins, 256.0, 2),
+        ("v-disparity + samples, stride 2", lambda: T._sample(d, 1.0, opts.n_bins, 256.0, 2),
          lambda: R.vdisparity_ref(d, opts, 2), 1),
-        ("strip votes, stride 2", lambda: T._strip_votes(d, pv, 1.0, opts.n_bins, 256.0, 4, 2),
+        ("strip votes, stride 2 (samples)",
+         lambda: T._sample_votes(*samples, h, w, 2, pv, 1.0, opts.n_bins, 4),
          lambda: R.strip_votes_ref(d, pv, opts, 4, 2), 1),
         ("Hough road line", lambda: _hough_line(hist, opts), lambda: R.hough_line_ref(hist, opts),
          1),
-        ("road sums, stride 2", lambda: T._road_sums(d, q0, pu, pv, tol, 256.0, 2),
+        ("road sums, stride 2 (samples)",
+         lambda: T._sample_sums(*samples, h, w, 2, q0, pu, pv, tol, 256.0),
          lambda: R.road_sums_ref(d, q0, pu, pv, tol, 256.0, 2), passes),
         ("road sums, all pixels", lambda: T._road_sums(d, q0, pu, pv, tol, 256.0, 1),
          lambda: R.road_sums_ref(d, q0, pu, pv, tol, 256.0, 1), 1),

@@ -1,12 +1,20 @@
 """The DT's CPU kernels (numba, ``@njit(cache=True)``) and the CPU backend.
 
-Stage 1 (``_vdisparity``), the Hough search of stage 2 (``_hough_search``
-over ``_hough_cells``, used by ``road_line.py``), the strip votes and the
-strips' line of stage 3 (``_strip_votes``, ``_strip_fit``), the road sums of stages 3-4
-(``_road_sums``) and the transform of stage 5 (``_apply``); see
+Stage 1 (``_sample``: the v-disparity, and the valid samples it counted,
+compacted), the Hough search of stage 2 (``_hough_search`` over
+``_hough_cells``, used by ``road_line.py``), the strip votes and the strips'
+line of stage 3 (``_sample_votes``, ``_strip_fit``), the road sums of stages
+3-4 (``_sample_sums`` on the samples, ``_road_sums`` on the frame for the
+last all-pixel fit) and the transform of stage 5 (``_apply``); see
 ``kernels/transform/__init__.py`` for the stages. :class:`CpuBackend` puts
-them behind the interface the driver uses (``driver.Backend``);
+them behind the interface the driver uses (``driver.Backend``); its handle,
+:class:`CpuFrame`, keeps stage 1's samples for the later passes.
 ``kernels/transform/cuda.py`` is the same interface on the GPU.
+
+Speed (320x480, one AVX2 core, ``tools/bench_kernels.py``): the refits and
+the strip votes read the compacted samples (contiguous float32 disparities
+and int32 columns) instead of a strided frame; the sums are branch-free
+float64 loops that vectorise; the T-Disp is float32 arithmetic.
 
 Tested by ``tests/kernels/test_transform.py`` against the numpy reference
 ``tests/helpers/dt_reference.py``, and by ``tests/kernels/test_precompile.py``
@@ -38,24 +46,50 @@ __all__ = ["CpuBackend"]
 
 
 @njit(cache=True)
-def _vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float,
-                stride: int) -> np.ndarray:
-    """(H, n_bins) int32 v-disparity of valid disparities below max_d.
+def _sample(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float, stride: int
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stage 1's pass: the v-disparity and the valid samples it counted, compacted.
 
-    Only every ``stride``-th row and column (from 0) is counted; the other
-    rows stay 0, so row indices remain image rows.
+    Visits every ``stride``-th row and column (from 0); a sample is valid
+    when ``0 < d < max_d``. Returns ``hist`` ((H, n_bins) int32, the
+    unsampled rows 0, so row indices remain image rows), ``row_ptr``
+    ((ceil(H / stride) + 1,) int64: the samples of sampled row ``i`` are
+    ``[row_ptr[i], row_ptr[i + 1])``), ``cols`` ((n,) int32 column of each
+    sample) and ``vals`` ((n,) float32 disparity, pixels). The refits and
+    the strip votes then read ``n`` contiguous samples instead of a strided
+    frame (``_sample_sums``, ``_sample_votes``).
     """
     h, w = disp.shape
+    n_rows = (h + stride - 1) // stride
+    n_cols = (w + stride - 1) // stride
     hist = np.zeros((h, n_bins), np.int32)
-    for v in range(0, h, stride):
+    row_ptr = np.empty(n_rows + 1, np.int64)
+    cols = np.empty(n_rows * n_cols, np.int32)
+    vals = np.empty(n_rows * n_cols, np.float32)
+    n = 0
+    for i in range(n_rows):
+        v = i * stride
+        row_ptr[i] = n
         for u in range(0, w, stride):
-            d = np.float64(disp[v, u])
+            x = disp[v, u]
+            d = np.float64(x)
             if d > 0.0 and d < max_d:
                 b = int(d * inv_bin)
                 if b >= n_bins:
                     b = n_bins - 1
                 hist[v, b] += 1
-    return hist
+                cols[n] = u
+                vals[n] = x
+                n += 1
+    row_ptr[n_rows] = n
+    return hist, row_ptr, cols[:n], vals[:n]
+
+
+@njit(cache=True)
+def _vdisparity(disp: np.ndarray, inv_bin: float, n_bins: int, max_d: float,
+                stride: int) -> np.ndarray:
+    """(H, n_bins) int32 v-disparity of valid disparities below max_d (``_sample``'s hist)."""
+    return _sample(disp, inv_bin, n_bins, max_d, stride)[0]
 
 
 @njit(cache=True)
@@ -123,16 +157,6 @@ def _hough_search(hist: np.ndarray, min_cell: int, slopes: np.ndarray, inv_bin: 
 
 
 @njit(cache=True)
-def _count(hist: np.ndarray) -> int:
-    """Total of an int32 histogram (int64)."""
-    total = 0
-    for v in range(hist.shape[0]):
-        for b in range(hist.shape[1]):
-            total += hist[v, b]
-    return total
-
-
-@njit(cache=True)
 def _hough_cells(hist: np.ndarray, min_cell: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Row, bin and count of every v-disparity cell with at least ``min_cell`` pixels."""
     h, n_bins = hist.shape
@@ -156,6 +180,53 @@ def _hough_cells(hist: np.ndarray, min_cell: int) -> tuple[np.ndarray, np.ndarra
     return cv, cb, cw
 
 
+@njit(cache=True, fastmath={"reassoc"}, inline="always")
+def _row_sums(vals: np.ndarray, cols: np.ndarray, u0: float, base: float, pu: float,
+              tol: float, max_d: float, acc: np.ndarray, vc: float, checked: bool) -> None:
+    """Add the road sums of one row's samples (at ``vc``) to ``acc`` (10,) float64.
+
+    ``vals``: (n,) float32 disparities; ``cols``: (n,) int32 columns. A
+    sample counts when ``0 < d < max_d`` and ``|d - (base + pu uc)| <= tol``;
+    with ``checked`` False the caller vouches for ``0 < d < max_d`` (the
+    samples of ``_sample``) and only the window is tested: the validity test
+    mixes float32 and float64 lanes and costs 40 % of the loop.
+    Branch-free (a rejected sample adds exact zeros) over whole arrays
+    indexed from 0 (numba then drops the negative-index wrap, which would
+    turn the loads into gathers), so the loop vectorises; the int32 column
+    converts to float64 in vector registers, which int64 cannot without
+    AVX-512.
+    """
+    n = 0.0
+    su = 0.0
+    sd = 0.0
+    su2 = 0.0
+    sdu = 0.0
+    sdd = 0.0
+    for j in range(vals.shape[0]):
+        d = np.float64(vals[j])
+        uc = np.float64(cols[j]) - u0
+        r = d - (base + pu * uc)
+        keep = (abs(r) <= tol) & ((d > 0.0) & (d < max_d) if checked else True)
+        dk = d if keep else 0.0
+        uk = uc if keep else 0.0
+        n += 1.0 if keep else 0.0
+        su += uk
+        sd += dk
+        su2 += uk * uk
+        sdu += dk * uk
+        sdd += dk * dk
+    acc[0] += n
+    acc[1] += su
+    acc[2] += vc * n
+    acc[3] += sd
+    acc[4] += su2
+    acc[5] += vc * vc * n
+    acc[6] += sdu
+    acc[7] += vc * sd
+    acc[8] += vc * su
+    acc[9] += sdd
+
+
 @njit(cache=True, fastmath={"reassoc"})
 def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
                max_d: float, stride: int) -> np.ndarray:
@@ -164,75 +235,88 @@ def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
     ``f = (q0 + pv vc) + pu uc`` with centred coordinates ``uc = u - (W-1)/2``,
     ``vc = v - (H-1)/2``; only every ``stride``-th row and column (from 0)
     is visited. Returns (10,) float64: n, Su, Sv, Sd, Su2, Sv2, Sdu, Sdv,
-    Suv, Sdd (in centred coordinates).
+    Suv, Sdd (in centred coordinates). Each row is first copied with its
+    invalid pixels (not ``0 < d < max_d``) set to NaN, which no window keeps
+    (``|NaN| <= tol`` is false, also for ``tol = inf``), in one float32 pass;
+    then ``_row_sums`` tests the window only.
     """
     h, w = disp.shape
     u0 = (w - 1) / 2.0
     v0 = (h - 1) / 2.0
-    n_rows = (h + stride - 1) // stride
-    rows = np.zeros((n_rows, 6))
-    for i in range(n_rows):
-        v = i * stride
-        vc = v - v0
-        base = q0 + pv * vc
-        n = 0.0
-        su = 0.0
-        sd = 0.0
-        su2 = 0.0
-        sdu = 0.0
-        sdd = 0.0
-        for u in range(0, w, stride):
-            d = np.float64(disp[v, u])
-            uc = u - u0
-            r = d - (base + pu * uc)
-            if d > 0.0 and d < max_d and abs(r) <= tol:
-                n += 1.0
-                su += uc
-                sd += d
-                su2 += uc * uc
-                sdu += d * uc
-                sdd += d * d
-        rows[i, 0] = n
-        rows[i, 1] = su
-        rows[i, 2] = sd
-        rows[i, 3] = su2
-        rows[i, 4] = sdu
-        rows[i, 5] = sdd
+    n_cols = (w + stride - 1) // stride
+    cols = np.empty(n_cols, np.int32)
+    for j in range(n_cols):
+        cols[j] = j * stride
+    row = np.empty(n_cols, np.float32)
+    zero, nan = np.float32(0.0), np.float32(np.nan)
+    top = np.float32(max_d)                  # the least float32 >= max_d: for a float32 d,
+    if np.float64(top) < max_d:              # d < top exactly when d < max_d
+        top = np.nextafter(top, np.float32(np.inf))
     out = np.zeros(10)
-    for i in range(n_rows):
+    for v in range(0, h, stride):
+        if stride == 1:
+            src = disp[v]
+            for j in range(n_cols):
+                x = src[j]
+                row[j] = x if (x > zero) & (x < top) else nan
+        else:
+            for j in range(n_cols):
+                x = disp[v, j * stride]
+                row[j] = x if (x > zero) & (x < top) else nan
+        vc = v - v0
+        _row_sums(row, cols, u0, q0 + pv * vc, pu, tol, max_d, out, vc, False)
+    return out
+
+
+@njit(cache=True, fastmath={"reassoc"})
+def _sample_sums(row_ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, h: int, w: int,
+                 stride: int, q0: float, pu: float, pv: float, tol: float, max_d: float
+                 ) -> np.ndarray:
+    """``_road_sums`` at ``stride`` over the compacted samples of ``_sample`` (same sums)."""
+    u0 = (w - 1) / 2.0
+    v0 = (h - 1) / 2.0
+    out = np.zeros(10)
+    for i in range(row_ptr.shape[0] - 1):
         vc = i * stride - v0
-        n, su, sd = rows[i, 0], rows[i, 1], rows[i, 2]
-        out[0] += n
-        out[1] += su
-        out[2] += vc * n
-        out[3] += sd
-        out[4] += rows[i, 3]
-        out[5] += vc * vc * n
-        out[6] += rows[i, 4]
-        out[7] += vc * sd
-        out[8] += vc * su
-        out[9] += rows[i, 5]
+        lo, hi = row_ptr[i], row_ptr[i + 1]
+        _row_sums(vals[lo:hi], cols[lo:hi], u0, q0 + pv * vc, pu, tol, max_d, out, vc,
+                  False)
     return out
 
 
 @njit(cache=True)
 def _apply(disp: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps: float,
            tol: float, max_d: float) -> tuple[np.ndarray, np.ndarray]:
-    """T-Disp (float32, 0 on invalid) and road mask (|d - f| <= tol) of the model."""
+    """T-Disp (float32, 0 on invalid) and road mask (|d - f| <= tol) of the model.
+
+    In float32 arithmetic, as the output is float32: the row term
+    ``q0 + pv vc`` and the column term ``pu uc`` are evaluated in float64 and
+    rounded to float32 once, then ``r = d - (row + column)``,
+    ``max(r + delta, eps)`` and ``|r| <= tol`` run in float32, branch-free,
+    so the loop vectorises 8 pixels wide on AVX2 (2.6x the float64 loop).
+    A T-Disp value is within a few float32 ulps of the float64 form (5e-6 px
+    at 30 px); only a pixel within that of the mask's edge can flip.
+    ``cuda._k_apply`` runs the same float32 operations.
+    """
     h, w = disp.shape
     u0 = (w - 1) / 2.0
     v0 = (h - 1) / 2.0
-    out = np.zeros((h, w), np.float32)
-    mask = np.zeros((h, w), np.bool_)
+    out = np.empty((h, w), np.float32)
+    mask = np.empty((h, w), np.bool_)
+    column = np.empty(w, np.float32)
+    for u in range(w):
+        column[u] = pu * (u - u0)
+    delta32, eps32, tol32 = np.float32(delta), np.float32(eps), np.float32(tol)
+    max32, zero, inf = np.float32(max_d), np.float32(0.0), np.float32(np.inf)
     for v in range(h):
-        base = q0 + pv * (v - v0)
+        row = np.float32(q0 + pv * (v - v0))
         for u in range(w):
-            d = np.float64(disp[v, u])
-            if d > 0.0 and d < np.inf:
-                r = d - (base + pu * (u - u0))
-                t = r + delta
-                out[v, u] = t if t > eps else eps
-                mask[v, u] = d < max_d and abs(r) <= tol
+            d = disp[v, u]
+            valid = (d > zero) & (d < inf)
+            r = d - (row + column[u])
+            t = r + delta32
+            out[v, u] = (t if t > eps32 else eps32) if valid else zero
+            mask[v, u] = valid & (d < max32) & (abs(r) <= tol32)
     return out, mask
 
 
@@ -258,6 +342,24 @@ def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d
                 e = int((d + lift) * inv_bin)        # > 0: truncation is the floor
                 if e < n_bins:
                     acc[strip[u], e] += 1
+    return acc
+
+
+@njit(cache=True)
+def _sample_votes(row_ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, h: int, w: int,
+                  stride: int, c1: float, inv_bin: float, n_bins: int, n_strips: int
+                  ) -> np.ndarray:
+    """``_strip_votes`` at ``stride`` over the compacted samples of ``_sample`` (same votes)."""
+    acc = np.zeros((n_strips, n_bins), np.int64)
+    strip = np.empty(w, np.int64)
+    for u in range(w):
+        strip[u] = u * n_strips // w
+    for i in range(row_ptr.shape[0] - 1):
+        lift = c1 * (h - 1 - i * stride)
+        for j in range(row_ptr[i], row_ptr[i + 1]):
+            e = int((np.float64(vals[j]) + lift) * inv_bin)      # > 0: truncation is the floor
+            if e < n_bins:
+                acc[strip[cols[j]], e] += 1
     return acc
 
 
@@ -397,50 +499,95 @@ def _strip_fit(acc: np.ndarray, w: int, win: int, bin_width: float, line_tol: fl
 # ----------------------------------------------------------------------------- backend
 
 
+class CpuFrame:
+    """The CPU backend's handle: the frame and, after stage 1, its compacted samples.
+
+    ``disp``: (H, W) float32 disparity, pixels. ``samples``: None, or the
+    ``(row_ptr, cols, vals)`` of ``_sample`` at ``stride`` below ``max_d``,
+    which the refits and the strip votes at that stride and bound read.
+    """
+
+    __slots__ = ("disp", "samples", "stride", "max_d")
+
+    def __init__(self, disp: np.ndarray) -> None:
+        self.disp = disp
+        self.samples: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.stride = 0
+        self.max_d = 0.0
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.disp.shape
+
+    def sampled(self, stride: int, max_d: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
+                                                          ] | None:
+        """The samples when they were taken at ``stride`` below ``max_d``, else None."""
+        if self.samples is not None and stride == self.stride and max_d == self.max_d:
+            return self.samples
+        return None
+
+
 class CpuBackend:
     """numba CPU kernels behind the interface the DT driver uses."""
 
     name = "cpu"
 
     @staticmethod
-    def prepare(disp: np.ndarray) -> np.ndarray:
-        return disp
+    def prepare(disp: np.ndarray) -> CpuFrame:
+        return CpuFrame(disp)
 
     @staticmethod
-    def vdisparity(handle: np.ndarray, inv_bin: float, n_bins: int, max_d: float,
+    def to_host(handle: CpuFrame) -> np.ndarray:
+        return handle.disp
+
+    @staticmethod
+    def vdisparity(handle: CpuFrame, inv_bin: float, n_bins: int, max_d: float,
                    stride: int) -> np.ndarray:
-        return _vdisparity(handle, inv_bin, n_bins, max_d, stride)
+        return _vdisparity(handle.disp, inv_bin, n_bins, max_d, stride)
 
     @staticmethod
-    def road_sums(handle: np.ndarray, q0: float, pu: float, pv: float, tol: float,
+    def road_sums(handle: CpuFrame, q0: float, pu: float, pv: float, tol: float,
                   max_d: float, stride: int) -> np.ndarray:
-        return _road_sums(handle, q0, pu, pv, tol, max_d, stride)
+        samples = handle.sampled(stride, max_d)
+        if samples is None:
+            return _road_sums(handle.disp, q0, pu, pv, tol, max_d, stride)
+        h, w = handle.disp.shape
+        return _sample_sums(*samples, h, w, stride, q0, pu, pv, tol, max_d)
 
     @staticmethod
-    def apply(handle: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps: float,
+    def apply(handle: CpuFrame, q0: float, pu: float, pv: float, delta: float, eps: float,
               tol: float, max_d: float) -> tuple[np.ndarray, np.ndarray]:
-        return _apply(handle, q0, pu, pv, delta, eps, tol, max_d)
+        return _apply(handle.disp, q0, pu, pv, delta, eps, tol, max_d)
 
     @staticmethod
-    def strip_votes(handle: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d: float,
+    def strip_votes(handle: CpuFrame, c1: float, inv_bin: float, n_bins: int, max_d: float,
                     n_strips: int, stride: int) -> np.ndarray:
-        return _strip_votes(handle, c1, inv_bin, n_bins, max_d, n_strips, stride)
+        samples = handle.sampled(stride, max_d)
+        if samples is None:
+            return _strip_votes(handle.disp, c1, inv_bin, n_bins, max_d, n_strips, stride)
+        h, w = handle.disp.shape
+        return _sample_votes(*samples, h, w, stride, c1, inv_bin, n_bins, n_strips)
 
     @staticmethod
-    def road_line(handle: np.ndarray, opts: Any) -> tuple[int, tuple[float, float] | None]:
-        """(valid samples, road line or None): v-disparity, count and Hough (stages 1-2)."""
+    def road_line(handle: CpuFrame, opts: Any) -> tuple[int, tuple[float, float] | None]:
+        """(valid samples, road line or None): v-disparity, count and Hough (stages 1-2).
+
+        Keeps the pass's compacted samples on ``handle`` for the later stages.
+        """
         from kernels.transform.road_line import host_road_line
 
-        hist = _vdisparity(handle, 1.0 / opts.bin_width, opts.n_bins, opts.max_disparity,
-                           opts.fit_stride)
-        return host_road_line(hist, _count(hist), opts)
+        hist, row_ptr, cols, vals = _sample(handle.disp, 1.0 / opts.bin_width, opts.n_bins,
+                                            opts.max_disparity, opts.fit_stride)
+        handle.samples = (row_ptr, cols, vals)
+        handle.stride, handle.max_d = opts.fit_stride, opts.max_disparity
+        return host_road_line(hist, int(vals.shape[0]), opts)
 
-    @staticmethod
-    def strip_plane(handle: np.ndarray, c1: float, shape: tuple[int, int], opts: Any
+    @classmethod
+    def strip_plane(cls, handle: CpuFrame, c1: float, shape: tuple[int, int], opts: Any
                     ) -> tuple[float, float] | None:
         """(p_bottom, pu) of the strips' bottom-row votes, or None (stage 3)."""
         from kernels.transform.road_line import _strip_plane
 
-        votes = _strip_votes(handle, c1, 1.0 / opts.bin_width, opts.n_bins,
-                             opts.max_disparity, opts.roll_strips, opts.fit_stride)
+        votes = cls.strip_votes(handle, c1, 1.0 / opts.bin_width, opts.n_bins,
+                                opts.max_disparity, opts.roll_strips, opts.fit_stride)
         return _strip_plane(votes, c1, shape, opts)

@@ -21,16 +21,20 @@ the T-Disp, which can stay on the device too (``output="device"``):
   ``d * 2uc``, ``d * d`` of a float32 d are exact in float64; only their
   order of addition differs from the CPU, ~1e-16 relative);
 - ``strip_votes``: the strips' bottom-row votes of the coarse roll;
-- ``apply``: T-Disp and road mask per pixel;
+- ``apply``: T-Disp and road mask per pixel, float32;
 - ``normals``: the SNE estimator per pixel (``kernels/modalities.py``), in float32
   (no accumulation; written against cancellation, within ~1e-6 of the CPU's float64).
 
 Precision (the project's reading of "float32 per pixel, float64 only where
-needed"): the inlier test ``|d - f| <= tol``, the bin of a disparity and the
-T-Disp residual are float64, one expression per pixel each, because the DT's
+needed"): the inlier test ``|d - f| <= tol`` of the sums and the bin of a
+disparity are float64, one expression per pixel each, because the DT's
 contract is to equal the CPU kernels (inlier sets, hence roll and T-Disp, to
 the last bit): a float32 residual flips the membership of pixels within ~1e-6
-px of the window edge and moves T-Disp by an ulp. What an Orin pays for is
+px of the window edge. The T-Disp itself (``apply``) is float32 arithmetic
+on both targets, the same operations as ``cpu._apply``, so the two agree bit
+for bit and the GPU's float64 units (1/32 to 1/64 of float32 on Jetson) are
+spared the per-pixel output.
+What an Orin pays for is
 kept small: no float64 shared-memory traffic for the six integer sums, four
 float64 sums per four pixels instead of ten per pixel, integer atomics.
 Kernels are compiled with ``cache=True`` (numba's on-disk cache; numba-cuda
@@ -178,18 +182,21 @@ def _k_road_sums(disp, q0, pu, pv, tol, max_d, stride, isums, fsums):  # noqa: A
 
 @cuda.jit(cache=True)
 def _k_apply(disp, q0, pu, pv, delta, eps, tol, max_d, out, mask):  # noqa: ANN001
+    """``cpu._apply``'s float32 operations (``q0``..``max_d`` float64 scalars)."""
     u, v = cuda.grid(2)
     h, w = disp.shape
     if v < h and u < w:
-        d = float64(disp[v, u])
-        t = 0.0
+        d = disp[v, u]
+        t = float32(0.0)
         m = False
-        if d > 0.0 and d < math.inf:
-            r = d - ((q0 + pv * (v - (h - 1) / 2.0)) + pu * (u - (w - 1) / 2.0))
-            t = r + delta
-            if t < eps:
-                t = eps
-            m = d < max_d and abs(r) <= tol
+        if d > float32(0.0) and d < float32(math.inf):
+            row = float32(q0 + pv * (v - (h - 1) / 2.0))
+            column = float32(pu * (u - (w - 1) / 2.0))
+            r = d - (row + column)
+            t = r + float32(delta)
+            if not t > float32(eps):
+                t = float32(eps)
+            m = d < float32(max_d) and abs(r) <= float32(tol)
         out[v, u] = t
         mask[v, u] = m
 
@@ -409,6 +416,10 @@ class CudaBackend:
     road_sums = staticmethod(road_sums)
     apply = staticmethod(apply)
     strip_votes = staticmethod(strip_votes)
+
+    @staticmethod
+    def to_host(handle: Any) -> np.ndarray:
+        return handle.copy_to_host()
 
     @staticmethod
     def road_line(handle: Any, opts: DTOptions) -> tuple[int, tuple[float, float] | None]:

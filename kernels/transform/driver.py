@@ -36,7 +36,7 @@ __all__ = ["Backend", "transform_disparity", "v_disparity"]
 class Backend(Protocol):
     """The kernels a DT backend provides (``cpu.CpuBackend``, ``cuda.CudaBackend``).
 
-    ``handle`` is the frame as ``prepare`` returns it (the host array, or a
+    ``handle`` is the frame as ``prepare`` returns it (``cpu.CpuFrame``, or a
     device array uploaded once per call); every other method returns host
     numpy arrays. Centred coordinates ``uc = u - (W-1)/2``, ``vc = v - (H-1)/2``.
     """
@@ -45,6 +45,9 @@ class Backend(Protocol):
 
     def prepare(self, disp: np.ndarray) -> Any:
         """The (H, W) float32 frame in the backend's memory."""
+
+    def to_host(self, handle: Any) -> np.ndarray:
+        """The prepared frame as a host (H, W) float32 array."""
 
     def vdisparity(self, handle: Any, inv_bin: float, n_bins: int, max_d: float,
                    stride: int) -> np.ndarray:
@@ -228,7 +231,7 @@ def transform_disparity(disparity: np.ndarray, *, roll: float | None = None,
         raise ValueError("output='device' needs device='cuda' (the CPU result is on the host)")
     result = _run(backend, handle, shape, opts, roll, output)
     if road is not None and not result.ok:
-        host = handle if isinstance(handle, np.ndarray) else handle.copy_to_host()
+        host = backend.to_host(handle)
         fixed = rig_road_result(host, road, roll, opts, result.status)
         if output == "device":
             from numba import cuda
@@ -318,8 +321,9 @@ def _anneal(frame: _Frame, q0: float, pu: float, pv: float) -> tuple[_Fit | None
             break                               # keep the previous fit
         theta, q0_new, a1, msr = new
         pu_new, pv_new = -a1 * math.sin(theta), a1 * math.cos(theta)
-        moved = max(abs((q0_new - q0) + cu * (pu_new - pu) + cv * (pv_new - pv))
-                    for cu, cv in ((-u0, -v0), (u0, -v0), (-u0, v0), (u0, v0)))
+        # the model's largest move at the image corners (+-u0, +-v0): the signs
+        # that add up, |dq0| + u0 |dpu| + v0 |dpv|
+        moved = abs(q0_new - q0) + u0 * abs(pu_new - pu) + v0 * abs(pv_new - pv)
         q0, pu, pv = q0_new, pu_new, pv_new
         fit = _Fit(q0, pu, pv, theta, a1, math.sqrt(msr) / ratio, int(sums[0]), it)
         if it == opts.refine_iterations or (

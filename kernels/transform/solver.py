@@ -31,12 +31,12 @@ def _truncated_std_ratio(k: float) -> float:
 
 
 def _solve(sums: np.ndarray, roll: float | None) -> tuple[float, float, float, float] | None:
-    """Closed-form theta (BRIEF §5) and a on the sums; None when singular.
+    """Closed-form theta (BRIEF §5) and a on the (10,) float64 sums; None when singular.
 
     Returns:
         (theta, a0 in centred coordinates, a1, mean squared residual E/n).
     """
-    n, su, sv, sd, su2, sv2, sdu, sdv, suv, sdd = (float(x) for x in sums)
+    n, su, sv, sd, su2, sv2, sdu, sdv, suv, sdd = sums.tolist()
     if n < 3:
         return None
     if roll is None:

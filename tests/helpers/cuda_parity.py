@@ -65,7 +65,7 @@ def _pixels(out: dict, d: np.ndarray, opts) -> None:  # noqa: ANN001
     hist_d, count = gpu.device_vdisparity(d, 1.0, opts.n_bins, opts.max_disparity, 2)
     out["hist_equal"] = bool(np.array_equal(hist_c, hist_g)) and bool(np.array_equal(
         cpu._vdisparity(d, 1.0, opts.n_bins, opts.max_disparity, 2), hist_d.copy_to_host()))
-    out["count_equal"] = int(count.copy_to_host()[0]) == cpu._count(hist_d.copy_to_host())
+    out["count_equal"] = int(count.copy_to_host()[0]) == int(hist_d.copy_to_host().sum())
     out["hist_count"] = int(hist_g.sum())
     for stride in (1, 2):
         args = (8.0, 0.01, 0.3, 2.5, opts.max_disparity, stride)

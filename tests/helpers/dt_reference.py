@@ -121,7 +121,8 @@ def strip_votes_ref(d: np.ndarray, c1: float, opts: DTOptions, n_strips: int,
     sub = d[::stride, ::stride].astype(np.float64)
     with np.errstate(invalid="ignore"):
         ok = _valid(d[::stride, ::stride]) & (sub < opts.max_disparity)
-    e = np.floor((sub + c1 * (h - 1 - vv)) * (1.0 / opts.bin_width)).astype(np.int64)
+    e = np.floor((np.where(ok, sub, 0.0) + c1 * (h - 1 - vv)) * (1.0 / opts.bin_width)
+                 ).astype(np.int64)
     ok &= e < opts.n_bins
     strip = uu * n_strips // w
     flat = np.bincount((strip * opts.n_bins + e)[ok], minlength=n_strips * opts.n_bins)

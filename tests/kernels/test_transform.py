@@ -326,3 +326,94 @@ def test_strip_plane_equals_reference(strips):
     assert got is not None and want is not None
     assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
     assert abs(got[1]) > 0.01       # rolled: the bottom-row disparity changes across the image
+
+
+def _speckled(frame, seed: int) -> np.ndarray:
+    """The scene's disparity with every kind of invalid pixel and values at max_disparity."""
+    d = frame.disparity.copy()
+    rng = np.random.default_rng(seed)
+    for value in (0.0, np.nan, np.inf, -np.inf, -3.0, 256.0, 300.0):
+        d.flat[rng.choice(d.size, 500, replace=False)] = value
+    return d
+
+
+@pytest.mark.parametrize("stride", [1, 2, 3])
+def test_sampling_pass_keeps_exactly_the_valid_samples(scenes, stride):
+    """Stage 1's pass: the v-disparity and the compacted samples the refits read."""
+    from kernels.transform import cpu
+
+    opts = kernels.DTOptions()
+    d = _speckled(scenes[1], stride)
+    hist, row_ptr, cols, vals = cpu._sample(d, 1.0 / opts.bin_width, opts.n_bins,
+                                            opts.max_disparity, stride)
+    np.testing.assert_array_equal(hist, ref.vdisparity_ref(d, opts, stride))
+    sub = d[::stride, ::stride]
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(sub) & (sub > 0) & (sub < opts.max_disparity)
+    rows, where = np.nonzero(ok)                     # row-major, as the kernel writes them
+    np.testing.assert_array_equal(row_ptr, np.r_[0, np.cumsum(ok.sum(1))])
+    np.testing.assert_array_equal(cols, where * stride)
+    np.testing.assert_array_equal(vals, sub[rows, where])
+    assert cols.dtype == np.int32 and vals.dtype == np.float32
+
+
+@pytest.mark.parametrize("max_d", [256.0, 40.3])
+def test_road_sums_of_frame_and_samples_equal_the_reference(scenes, max_d):
+    """Every invalid kind, a bound that float32 cannot hold (40.3) and the fallback's
+    infinite window: integer sums exact, disparity sums to rounding."""
+    from kernels.transform import cpu
+
+    opts = kernels.DTOptions()
+    d = _speckled(scenes[2], 7)
+    h, w = d.shape
+    dt = kernels.transform_disparity(scenes[2].disparity, device="cpu")
+    road = (dt.coeffs[0] + dt.plane[1] * (w - 1) / 2 + dt.plane[2] * (h - 1) / 2,
+            dt.plane[1], dt.plane[2], 2 * dt.residual_std)
+    for q0, pu, pv, tol in (road, (0.0, 0.0, 0.0, math.inf)):
+        for stride in (1, 2):
+            want = ref.road_sums_ref(d, q0, pu, pv, tol, max_d, stride)[0]
+            frame = cpu._road_sums(d, q0, pu, pv, tol, max_d, stride)
+            row_ptr, cols, vals = cpu._sample(d, 1.0, opts.n_bins, max_d, stride)[1:]
+            sampled = cpu._sample_sums(row_ptr, cols, vals, h, w, stride, q0, pu, pv, tol, max_d)
+            for got in (frame, sampled):
+                assert want[0] > 1000
+                np.testing.assert_array_equal(got[[0, 1, 2, 4, 5, 8]], want[[0, 1, 2, 4, 5, 8]])
+                np.testing.assert_allclose(got, want, rtol=1e-12)
+    top = np.float32(40.3)                           # rounds below 40.3: valid
+    edge = np.full((4, 6), top, np.float32)
+    assert cpu._road_sums(edge, 0.0, 0.0, 0.0, math.inf, 40.3, 1)[0] == edge.size
+    assert cpu._road_sums(edge, 0.0, 0.0, 0.0, math.inf, float(top), 1)[0] == 0
+
+
+def test_strip_votes_of_the_samples_equal_the_reference(scenes):
+    from kernels.transform import cpu
+
+    opts = kernels.DTOptions()
+    d = _speckled(scenes[0], 3)
+    h, w = d.shape
+    row_ptr, cols, vals = cpu._sample(d, 1.0, opts.n_bins, opts.max_disparity, 2)[1:]
+    for c1, strips in ((0.8, 4), (0.35, 9)):
+        got = cpu._sample_votes(row_ptr, cols, vals, h, w, 2, c1, 1.0, opts.n_bins, strips)
+        np.testing.assert_array_equal(got, ref.strip_votes_ref(d, c1, opts, strips, 2))
+
+
+def test_tdisp_in_float32_is_within_ulps_of_the_float64_form(scenes):
+    """``_apply`` runs in float32: a few ulps from float64, invalid pixels 0."""
+    from kernels.transform import cpu
+
+    d = _speckled(scenes[3], 5)
+    h, w = d.shape
+    q0, pu, pv, delta, eps, tol, max_d = 25.0, 0.013, 0.19, 30.0, 0.01, 1.2, 256.0
+    tdisp, mask = cpu._apply(d, q0, pu, pv, delta, eps, tol, max_d)
+    vc = np.arange(h)[:, None] - (h - 1) / 2.0
+    uc = np.arange(w)[None, :] - (w - 1) / 2.0
+    d64 = d.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(d64) & (d64 > 0)
+        r = d64 - ((q0 + pv * vc) + pu * uc)
+        want = np.where(valid, np.maximum(r + delta, eps), 0.0)
+        want_mask = valid & (d64 < max_d) & (np.abs(r) <= tol)
+    assert tdisp.dtype == np.float32 and np.all(tdisp[~valid] == 0)
+    assert np.abs(tdisp - want).max() <= 4 * np.spacing(np.float32(want.max()))
+    assert np.count_nonzero(mask != want_mask) <= 2
+    assert 1000 < mask.sum() < valid.sum()
