@@ -6,7 +6,8 @@ solves ``A sin(2 theta) + B cos(2 theta) + C = 0``, the root minimising
 E(theta) (Eq. 2) is kept, then ``a = (T^T T)^-1 T^T d`` (Eq. 3); with a
 given roll only ``a`` is solved. :func:`_truncated_std_ratio` turns the RMS
 residual of a clipped inlier window into a noise std (stage 4 of
-``kernels/transform/__init__.py``). Host scalar math, no numba.
+``kernels/transform/__init__.py``). Host scalar math; :func:`_solve` is
+compiled by numba (CPU), for both backends.
 
 Tested by ``tests/kernels/test_transform.py`` (against the numpy reference
 ``tests/helpers/dt_reference.py`` and synthetic ground truth).
@@ -17,6 +18,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
+
+# importing kernels.jit applies DFM_EDGE_NUMBA_CACHE before the decorator binds the cache
+from kernels import jit as _jit  # noqa: F401
 
 __all__: list[str] = []     # private to kernels.transform: _solve, _truncated_std_ratio
 
@@ -30,13 +35,18 @@ def _truncated_std_ratio(k: float) -> float:
     return math.sqrt(max(1.0 - 2.0 * k * phi / mass, 1e-12))
 
 
+@njit(cache=True)
 def _solve(sums: np.ndarray, roll: float | None) -> tuple[float, float, float, float] | None:
     """Closed-form theta (BRIEF §5) and a on the (10,) float64 sums; None when singular.
+
+    Compiled by numba (a refit's host math in ~1 us instead of ~8 us of
+    Python, seven times a frame). ``roll`` None fits theta.
 
     Returns:
         (theta, a0 in centred coordinates, a1, mean squared residual E/n).
     """
-    n, su, sv, sd, su2, sv2, sdu, sdv, suv, sdd = sums.tolist()
+    n, su, sv, sd, su2 = sums[0], sums[1], sums[2], sums[3], sums[4]
+    sv2, sdu, sdv, suv, sdd = sums[5], sums[6], sums[7], sums[8], sums[9]
     if n < 3:
         return None
     if roll is None:
@@ -57,7 +67,10 @@ def _solve(sums: np.ndarray, roll: float | None) -> tuple[float, float, float, f
         theta = 0.0
         best = -math.inf
         for phi in (psi + spread, psi - spread):
-            cand = math.remainder(phi / 2.0, math.pi)     # wrap to [-pi/2, pi/2]
+            # wrap to [-pi/2, pi/2] (math.remainder's value: phi / 2 is within
+            # [-pi, pi], so only 0 or +-pi is taken off, and exactly)
+            half = phi / 2.0
+            cand = half - math.pi * round(half / math.pi)
             num = b0 + b1 * math.cos(2 * cand) + b2 * math.sin(2 * cand)
             den = g0 + g1 * math.cos(2 * cand) + g2 * math.sin(2 * cand)
             if den > 0 and num / den > best:
