@@ -10,7 +10,8 @@ The project's reading of the algorithm, stage by stage:
    whose disparity falls in bin ``b = floor(d / bin_width)``; valid means
    finite, > 0 and < ``max_disparity`` (larger values are transformed but
    never fitted). Like the refits it visits every ``fit_stride``-th row and
-   column.
+   column; on the CPU the same pass keeps those valid samples compacted,
+   and the strip votes and the refits read them (``cpu._sample``).
 2. **Road line by Hough voting** (``d = c0 + c1 v`` in the v-disparity
    image). Cells with at least ``min_cell_count`` pixels vote, with their
    count, for every slope of a geometric grid of ``n_slopes`` slopes in
