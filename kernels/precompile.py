@@ -39,10 +39,10 @@ def _dispatchers() -> dict[str, list[str]]:
     from numba.core.registry import CPUDispatcher
 
     from kernels import modalities_cpu
-    from kernels.transform import cpu
+    from kernels.transform import cpu, solver
 
     out: dict[str, list[str]] = {}
-    for module in (cpu, modalities_cpu):
+    for module in (cpu, solver, modalities_cpu):
         for name, obj in sorted(vars(module).items()):
             if isinstance(obj, CPUDispatcher) and obj.signatures:   # helpers inlined in
                 out[f"{module.__name__}.{name}"] = [str(sig) for sig in obj.signatures]

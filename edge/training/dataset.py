@@ -56,8 +56,9 @@ __all__ = [
     "dataset_key",
 ]
 
-#: Bumped whenever the cached arrays' meaning changes.
-CACHE_VERSION = 1
+#: Bumped whenever the cached arrays' meaning or values change (2: T-Disp computed in
+#: float32 arithmetic, ``kernels/transform/cpu._apply``; values within 4e-6 px of 1's).
+CACHE_VERSION = 2
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,14 +28,14 @@ kernels.configure_cache(sys.argv[1])
 report = kernels.precompile(cuda=False)
 from numba.core.registry import CPUDispatcher
 from kernels import modalities_cpu
-from kernels.transform import cpu
+from kernels.transform import cpu, solver
 from edge.data.synthetic import SceneConfig, render_scene
 frame = render_scene(SceneConfig(height=320, width=480), 3, right=False)
 for name in kernels.MODALITY_CHANNELS:
     kernels.compute_modality(name, frame.disparity, frame.intrinsics, device="cpu")
 kernels.transform_disparity(frame.disparity, roll=0.02, device="cpu")
 stats = {}
-for module in (cpu, modalities_cpu):
+for module in (cpu, solver, modalities_cpu):
     for name, obj in vars(module).items():
         if isinstance(obj, CPUDispatcher) and obj.signatures:
             s = obj.stats
@@ -74,6 +74,8 @@ def test_precompile_reports_float32_signatures_of_every_kernel(runs):
     kernels_ = report["kernels"]
     for name in ("kernels.transform.cpu._vdisparity", "kernels.transform.cpu._road_sums",
                  "kernels.transform.cpu._apply", "kernels.transform.cpu._hough_search",
+                 "kernels.transform.cpu._sample", "kernels.transform.cpu._sample_sums",
+                 "kernels.transform.solver._solve",
                  "kernels.modalities_cpu._normals", "kernels.modalities_cpu._elevation",
                  "kernels.modalities_cpu._hha", "kernels.modalities_cpu._padded",
                  "kernels.modalities_cpu._reciprocal_scaled"):

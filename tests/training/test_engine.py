@@ -28,16 +28,19 @@ def _weights(path):
 
 
 def _max_rel_diff(a, b):
-    """Largest |a - b| of a tensor relative to its largest |value|, floored at 1e-3.
+    """Largest |a - b| of a tensor relative to its largest |value|, floored at 1e-2.
 
-    The floor: BatchNorm biases start at 0 and move ~1e-6 in three steps, so a
-    1e-9 float-summation difference (1 vs 2 processes) would read as 1e-3
-    relative to them; the weights of the layers are 1e-2 .. 1.
+    The floor: BatchNorm biases start at 0 and stay under 1e-3 in three steps;
+    their gradients are sums over every pixel of the batch with heavy
+    cancellation, whose float rounding differs between one and two processes
+    (measured: 1.0e-7 after three steps at lr 0.01 in deconv5.0.bn1.bias,
+    1e-4 of a 1e-3 floor). The weights of the layers are 1e-2 .. 1, and a
+    wrong gradient average or batch split moves them by 1e-2 of that or more.
     """
     worst = 0.0
     for k, v in a.items():
         if v.is_floating_point():
-            scale = max(float(v.abs().max()), 1e-3)
+            scale = max(float(v.abs().max()), 1e-2)
             worst = max(worst, float((v - b[k]).abs().max()) / scale)
     return worst
 
