@@ -77,6 +77,13 @@ The two levers that tightened them, together (``--border 0 --set class_weights=[
 retrained over the same ``--work``): 0.496 on every pixel, 0.651 on the default labels'
 pixels, 0.628 against its own labels' 0.728. Its false anomaly pixels fell from 81.6 k to
 22.2 k, and its true ones from 76 k to 58 k: a precision for recall trade, not a fix.
+The same kept ``--work``, a decision threshold on the anomaly probability (anomaly where
+p > t, else the larger of the other two) chosen on eight training drives' geometry labels
+only: t = 0.9 (their IoU 0.742; argmax 0.642), on the test drives 0.538 / 0.675 against
+the labels' 0.736 (false anomaly pixels on the labels' pixels 10.6 k at t = 0.8, the
+labels' 4.7 k; true ones 58.9 k, theirs 59.9 k). The ground-truth model at its own t = 0.7:
+0.682 / 0.747, above the labels. The class weight's bias undone, the geometry-label model
+still learns its labels' misses (16.8 k true anomaly pixels they call road or background).
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
