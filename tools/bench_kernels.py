@@ -117,7 +117,7 @@ def bench_size(height: int, width: int, runs: int, ref_runs: int) -> list[tuple]
         ("Hough road line", lambda: _hough_line(hist, opts), lambda: R.hough_line_ref(hist, opts),
          1),
         ("road sums, stride 2 (samples)",
-         lambda: T._sample_sums(*samples, h, w, 2, q0, pu, pv, tol, 256.0),
+         lambda: T._sample_sums(*samples, h, w, 2, q0, pu, pv, tol),
          lambda: R.road_sums_ref(d, q0, pu, pv, tol, 256.0, 2), passes),
         ("road sums, all pixels", lambda: T._road_sums(d, q0, pu, pv, tol, 256.0, 1),
          lambda: R.road_sums_ref(d, q0, pu, pv, tol, 256.0, 1), 1),

@@ -182,15 +182,15 @@ def _hough_cells(hist: np.ndarray, min_cell: int) -> tuple[np.ndarray, np.ndarra
 
 @njit(cache=True, fastmath={"reassoc"}, inline="always")
 def _row_sums(vals: np.ndarray, cols: np.ndarray, u0: float, base: float, pu: float,
-              tol: float, max_d: float, acc: np.ndarray, vc: float, checked: bool) -> None:
+              tol: float, acc: np.ndarray, vc: float) -> None:
     """Add the road sums of one row's samples (at ``vc``) to ``acc`` (10,) float64.
 
-    ``vals``: (n,) float32 disparities; ``cols``: (n,) int32 columns. A
-    sample counts when ``0 < d < max_d`` and ``|d - (base + pu uc)| <= tol``;
-    with ``checked`` False the caller vouches for ``0 < d < max_d`` (the
-    samples of ``_sample``) and only the window is tested: the validity test
-    mixes float32 and float64 lanes and costs 40 % of the loop.
-    Branch-free (a rejected sample adds exact zeros) over whole arrays
+    ``vals``: (n,) float32 disparities, each valid (``0 < d < max_d``: the
+    samples of ``_sample``) or NaN (``_road_sums``' rows), which no window
+    keeps; ``cols``: (n,) int32 columns. A sample counts when
+    ``|d - (base + pu uc)| <= tol``. Only the window is tested here: a
+    validity test in the loop mixes float32 and float64 lanes and cost 40 %
+    of it. Branch-free (a rejected sample adds exact zeros) over whole arrays
     indexed from 0 (numba then drops the negative-index wrap, which would
     turn the loads into gathers), so the loop vectorises; the int32 column
     converts to float64 in vector registers, which int64 cannot without
@@ -206,7 +206,7 @@ def _row_sums(vals: np.ndarray, cols: np.ndarray, u0: float, base: float, pu: fl
         d = np.float64(vals[j])
         uc = np.float64(cols[j]) - u0
         r = d - (base + pu * uc)
-        keep = (abs(r) <= tol) & ((d > 0.0) & (d < max_d) if checked else True)
+        keep = abs(r) <= tol
         dk = d if keep else 0.0
         uk = uc if keep else 0.0
         n += 1.0 if keep else 0.0
@@ -264,23 +264,22 @@ def _road_sums(disp: np.ndarray, q0: float, pu: float, pv: float, tol: float,
                 x = disp[v, j * stride]
                 row[j] = x if (x > zero) & (x < top) else nan
         vc = v - v0
-        _row_sums(row, cols, u0, q0 + pv * vc, pu, tol, max_d, out, vc, False)
+        _row_sums(row, cols, u0, q0 + pv * vc, pu, tol, out, vc)
     return out
 
 
 @njit(cache=True, fastmath={"reassoc"})
 def _sample_sums(row_ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, h: int, w: int,
-                 stride: int, q0: float, pu: float, pv: float, tol: float, max_d: float
-                 ) -> np.ndarray:
-    """``_road_sums`` at ``stride`` over the compacted samples of ``_sample`` (same sums)."""
+                 stride: int, q0: float, pu: float, pv: float, tol: float) -> np.ndarray:
+    """``_road_sums`` at ``stride`` over the compacted samples of ``_sample`` (same sums;
+    the samples' bound ``max_d`` is the one they were taken below)."""
     u0 = (w - 1) / 2.0
     v0 = (h - 1) / 2.0
     out = np.zeros(10)
     for i in range(row_ptr.shape[0] - 1):
         vc = i * stride - v0
         lo, hi = row_ptr[i], row_ptr[i + 1]
-        _row_sums(vals[lo:hi], cols[lo:hi], u0, q0 + pv * vc, pu, tol, max_d, out, vc,
-                  False)
+        _row_sums(vals[lo:hi], cols[lo:hi], u0, q0 + pv * vc, pu, tol, out, vc)
     return out
 
 
@@ -515,10 +514,6 @@ class CpuFrame:
         self.stride = 0
         self.max_d = 0.0
 
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.disp.shape
-
     def sampled(self, stride: int, max_d: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
                                                           ] | None:
         """The samples when they were taken at ``stride`` below ``max_d``, else None."""
@@ -552,7 +547,7 @@ class CpuBackend:
         if samples is None:
             return _road_sums(handle.disp, q0, pu, pv, tol, max_d, stride)
         h, w = handle.disp.shape
-        return _sample_sums(*samples, h, w, stride, q0, pu, pv, tol, max_d)
+        return _sample_sums(*samples, h, w, stride, q0, pu, pv, tol)
 
     @staticmethod
     def apply(handle: CpuFrame, q0: float, pu: float, pv: float, delta: float, eps: float,

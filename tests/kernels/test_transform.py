@@ -374,7 +374,7 @@ def test_road_sums_of_frame_and_samples_equal_the_reference(scenes, max_d):
             want = ref.road_sums_ref(d, q0, pu, pv, tol, max_d, stride)[0]
             frame = cpu._road_sums(d, q0, pu, pv, tol, max_d, stride)
             row_ptr, cols, vals = cpu._sample(d, 1.0, opts.n_bins, max_d, stride)[1:]
-            sampled = cpu._sample_sums(row_ptr, cols, vals, h, w, stride, q0, pu, pv, tol, max_d)
+            sampled = cpu._sample_sums(row_ptr, cols, vals, h, w, stride, q0, pu, pv, tol)
             for got in (frame, sampled):
                 assert want[0] > 1000
                 np.testing.assert_array_equal(got[[0, 1, 2, 4, 5, 8]], want[[0, 1, 2, 4, 5, 8]])
