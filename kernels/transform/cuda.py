@@ -33,10 +33,9 @@ the last bit): a float32 residual flips the membership of pixels within ~1e-6
 px of the window edge. The T-Disp itself (``apply``) is float32 arithmetic
 on both targets, the same operations as ``cpu._apply``, so the two agree bit
 for bit and the GPU's float64 units (1/32 to 1/64 of float32 on Jetson) are
-spared the per-pixel output.
-What an Orin pays for is
-kept small: no float64 shared-memory traffic for the six integer sums, four
-float64 sums per four pixels instead of ten per pixel, integer atomics.
+spared the per-pixel output. What an Orin pays for is kept small: no float64
+shared-memory traffic for the six integer sums, four float64 sums per four
+pixels instead of ten per pixel, integer atomics.
 Kernels are compiled with ``cache=True`` (numba's on-disk cache; numba-cuda
 caches CUDA kernels too).
 

@@ -39,8 +39,8 @@ def _truncated_std_ratio(k: float) -> float:
 def _solve(sums: np.ndarray, roll: float | None) -> tuple[float, float, float, float] | None:
     """Closed-form theta (BRIEF §5) and a on the (10,) float64 sums; None when singular.
 
-    Compiled by numba (a refit's host math in ~1 us instead of ~8 us of
-    Python, seven times a frame). ``roll`` None fits theta.
+    Compiled by numba: ~2.4 us a call with numba's dispatch, against ~8 us
+    in Python, seven times a frame. ``roll`` None fits theta.
 
     Returns:
         (theta, a0 in centred coordinates, a1, mean squared residual E/n).
