@@ -66,6 +66,7 @@ The project's reading of the algorithm, stage by stage:
    reads as invalid. ``delta`` is pinned (default 30 px, as in the public
    code) so T-Disp values are comparable between frames and models. The
    road mask is the valid pixels within ``mask_sigma * sigma`` of the model.
+   Computed in float32 arithmetic, the output's type (the fits stay float64).
 
 Degraded inputs never raise: too few valid pixels, no road line, a
 singular fit, a flat model (``a1 < min_slope / 2``), an implausible roll
