@@ -320,35 +320,10 @@ def _apply(disp: np.ndarray, q0: float, pu: float, pv: float, delta: float, eps:
 
 
 @njit(cache=True)
-def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d: float,
-                 n_strips: int, stride: int) -> np.ndarray:
-    """Per vertical strip, votes for the road line's disparity at the bottom row.
-
-    A valid pixel (every ``stride``-th row and column) in column ``u`` belongs
-    to strip ``u * n_strips // W`` and votes for bin
-    ``floor((d + c1 (H - 1 - v)) / bin_width)``. Returns (n_strips, n_bins) int64.
-    """
-    h, w = disp.shape
-    acc = np.zeros((n_strips, n_bins), np.int64)
-    strip = np.empty(w, np.int64)
-    for u in range(w):
-        strip[u] = u * n_strips // w
-    for v in range(0, h, stride):
-        lift = c1 * (h - 1 - v)
-        for u in range(0, w, stride):
-            d = np.float64(disp[v, u])
-            if d > 0.0 and d < max_d:
-                e = int((d + lift) * inv_bin)        # > 0: truncation is the floor
-                if e < n_bins:
-                    acc[strip[u], e] += 1
-    return acc
-
-
-@njit(cache=True)
 def _sample_votes(row_ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, h: int, w: int,
                   stride: int, c1: float, inv_bin: float, n_bins: int, n_strips: int
                   ) -> np.ndarray:
-    """``_strip_votes`` at ``stride`` over the compacted samples of ``_sample`` (same votes)."""
+    """``_strip_votes`` over the compacted samples of ``_sample`` taken at ``stride``."""
     acc = np.zeros((n_strips, n_bins), np.int64)
     strip = np.empty(w, np.int64)
     for u in range(w):
@@ -360,6 +335,21 @@ def _sample_votes(row_ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, h: in
             if e < n_bins:
                 acc[strip[cols[j]], e] += 1
     return acc
+
+
+@njit(cache=True)
+def _strip_votes(disp: np.ndarray, c1: float, inv_bin: float, n_bins: int, max_d: float,
+                 n_strips: int, stride: int) -> np.ndarray:
+    """Per vertical strip, votes for the road line's disparity at the bottom row.
+
+    A valid pixel (every ``stride``-th row and column) in column ``u`` belongs
+    to strip ``u * n_strips // W`` and votes for bin
+    ``floor((d + c1 (H - 1 - v)) / bin_width)``. Returns (n_strips, n_bins) int64.
+    The frame's samples (``_sample``, one histogram bin) through ``_sample_votes``.
+    """
+    h, w = disp.shape
+    _, row_ptr, cols, vals = _sample(disp, 1.0, 1, max_d, stride)
+    return _sample_votes(row_ptr, cols, vals, h, w, stride, c1, inv_bin, n_bins, n_strips)
 
 
 _block_sum = njit(cache=True)(block_sum)
