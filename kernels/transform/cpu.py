@@ -526,11 +526,6 @@ class CpuBackend:
         return handle.disp
 
     @staticmethod
-    def vdisparity(handle: CpuFrame, inv_bin: float, n_bins: int, max_d: float,
-                   stride: int) -> np.ndarray:
-        return _vdisparity(handle.disp, inv_bin, n_bins, max_d, stride)
-
-    @staticmethod
     def road_sums(handle: CpuFrame, q0: float, pu: float, pv: float, tol: float,
                   max_d: float, stride: int) -> np.ndarray:
         samples = handle.sampled(stride, max_d)

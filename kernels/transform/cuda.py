@@ -411,7 +411,6 @@ class CudaBackend:
 
     name = "cuda"
     prepare = staticmethod(_to_device)
-    vdisparity = staticmethod(vdisparity)
     road_sums = staticmethod(road_sums)
     apply = staticmethod(apply)
     strip_votes = staticmethod(strip_votes)

@@ -49,10 +49,6 @@ class Backend(Protocol):
     def to_host(self, handle: Any) -> np.ndarray:
         """The prepared frame as a host (H, W) float32 array."""
 
-    def vdisparity(self, handle: Any, inv_bin: float, n_bins: int, max_d: float,
-                   stride: int) -> np.ndarray:
-        """(H, n_bins) int32 v-disparity of every stride-th row and column."""
-
     def road_sums(self, handle: Any, q0: float, pu: float, pv: float, tol: float,
                   max_d: float, stride: int) -> np.ndarray:
         """(10,) float64 road sums of the pixels within ``tol`` of ``q0 + pu uc + pv vc``."""
