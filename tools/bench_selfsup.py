@@ -84,6 +84,13 @@ the labels' 0.736 (false anomaly pixels on the labels' pixels 10.6 k at t = 0.8,
 labels' 4.7 k; true ones 58.9 k, theirs 59.9 k). The ground-truth model at its own t = 0.7:
 0.682 / 0.747, above the labels. The class weight's bias undone, the geometry-label model
 still learns its labels' misses (16.8 k true anomaly pixels they call road or background).
+At 256 x 320 (2026-12-24, the same kept ``--work``; the ``--border 0`` labels, ``--set
+class_weights=[1,1,1]``, 6 epochs in 828 s): the threshold chosen on the training drives'
+own labels (t = 0.7) gives 0.452 on every pixel and 0.665 on the default labels' pixels
+(their best, t = 0.4: 0.709); the average with the horizontally flipped input at test time
+(t = 0.6) 0.460 / 0.694 (best 0.721), against the labels' 0.736. The default model at
+192 x 256 with the flip average: 0.543 / 0.684 (t = 0.8). Closer on the labels' pixels,
+not above them; further on every pixel.
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
