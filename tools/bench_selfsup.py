@@ -90,7 +90,13 @@ own labels (t = 0.7) gives 0.452 on every pixel and 0.665 on the default labels'
 (their best, t = 0.4: 0.709); the average with the horizontally flipped input at test time
 (t = 0.6) 0.460 / 0.694 (best 0.721), against the labels' 0.736. The default model at
 192 x 256 with the flip average: 0.543 / 0.684 (t = 0.8). Closer on the labels' pixels,
-not above them; further on every pixel.
+not above them; further on every pixel. At t = 0.4 (flip average) its counts on the labels'
+pixels are its labels' own within 1 k pixels: 59.1 k true, 5.3 k false and 17.6 k missed
+anomaly pixels against their 59.9 k, 4.7 k and 16.8 k. The student reproduces its teacher
+where the teacher speaks; it could beat it only where the teacher's errors vary from frame
+to frame, and these do not: of the 16.8 k, 10.8 k are anomalies beside the road region
+(cut off by the image's side, or above the region's top row) labelled background, and
+5.9 k anomalies too flat for the height rule labelled drivable, in every drive.
 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
