@@ -87,8 +87,8 @@ still learns its labels' misses (16.8 k true anomaly pixels they call road or ba
 At 256 x 320 (2026-12-24, the same kept ``--work``; the ``--border 0`` labels, ``--set
 class_weights=[1,1,1]``, 6 epochs in 828 s): the threshold chosen on the training drives'
 own labels (t = 0.7) gives 0.452 on every pixel and 0.665 on the default labels' pixels
-(their best, t = 0.4: 0.709); the average with the horizontally flipped input at test time
-(t = 0.6) 0.460 / 0.694 (best 0.721), against the labels' 0.736. The default model at
+(at the best threshold, t = 0.4: 0.709); the average with the horizontally flipped input
+at test time (t = 0.6) 0.460 / 0.694 (best 0.721), against the labels' 0.736. The default model at
 192 x 256 with the flip average: 0.543 / 0.684 (t = 0.8). Closer on the labels' pixels,
 not above them; further on every pixel. At t = 0.4 (flip average) its counts on the labels'
 pixels are its labels' own within 1 k pixels: 59.1 k true, 5.3 k false and 17.6 k missed
