@@ -14,7 +14,10 @@ threads, measured before and after the model timings (the better of the two
 per probe), each model's achieved GMAC/s as a percentage of its precision's
 peak, and issue 17's target: the INT8 speed-up against 0.85 x the machine's
 int8/fp32 GEMM ratio. ``--nodes`` adds where each model's time goes (ORT's
-per-node profiler, summed per op type of the optimised graph).
+per-node profiler, summed per op type of the optimised graph); ``--layers N`` its N
+slowest convolutions, each one's GMAC/s as a share of its precision's peak, and the
+convolution time per band of that share (where a kernel falls short of the GEMM
+probes: thin layers, small spatial sizes, float convolutions left in an INT8 graph).
 
 Accuracy: the smoke-trained model (``edge.training.smoke``; trained once and
 cached) quantised with the default options and compared with FP32 / FP16 on
@@ -26,6 +29,7 @@ Not part of CI. Run from the repository root:
     python tools/bench_int8.py --depth 50 --iters 5  # E, RTFNet-50
     python tools/bench_int8.py --skip-accuracy --variants default,s8s8
     python tools/bench_int8.py --depth 50 --variants default --skip-accuracy --nodes
+    python tools/bench_int8.py --depth 50 --variants default --skip-accuracy --layers 12
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import math
 import os
 import platform
 import sys
@@ -59,22 +64,9 @@ VARIANTS: dict[str, dict] = {
 
 def _optimised_ops(path: Path, threads: int) -> collections.Counter:
     """Op counts of the graph ONNX Runtime actually runs (ORT_ENABLE_ALL, CPU)."""
-    import onnx
-    import onnxruntime as ort
+    from edge.profile.node_profile import optimised_graph
 
-    from edge._kernels import kernels
-
-    so = ort.SessionOptions()
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    so.intra_op_num_threads = threads
-    so.log_severity_level = 3
-    with tempfile.TemporaryDirectory() as tmp:
-        so.optimized_model_filepath = str(Path(tmp) / "opt.onnx")
-        so.register_custom_ops_library(str(kernels.custom_op_library()))
-        ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
-        # the op types only: the weights ORT wrote out are not needed (nor always found)
-        graph = onnx.load(so.optimized_model_filepath, load_external_data=False).graph
-        return collections.Counter(n.op_type for n in graph.node)
+    return collections.Counter(n.op_type for n in optimised_graph(path, threads).node)
 
 
 def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
@@ -84,7 +76,7 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     from edge.metadata import ModelMetadata
     from edge.models.summary import summarise
     from edge.preprocess import frame_inputs
-    from edge.profile.node_profile import by_op, node_times
+    from edge.profile.node_profile import by_op, conv_macs, node_times, optimised_graph
     from edge.profile.roofline import achieved, measure_roofline
     from edge.runtime import read_model_header
     from export import export_onnx
@@ -119,9 +111,14 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     args.roofline = args.roofline.best(measure_roofline(args.threads))
     macs = summarise([args.setup], height=args.height, width=args.width,
                      overrides=overrides, latency=False)[0].macs
-    if args.nodes:
-        args.node_rows = {name: by_op(node_times(path, feed, threads=args.threads, runs=3))
-                          for name, path in paths.items()}
+    if args.nodes or args.layers:
+        args.node_rows, args.layer_rows = {}, {}
+        for name, path in paths.items():
+            times = node_times(path, feed, threads=args.threads, runs=3)
+            args.node_rows[name] = by_op(times)
+            if args.layers:
+                args.layer_rows[name] = (times, conv_macs(optimised_graph(path, args.threads),
+                                                          times))
     base, cpu_base = latency["fp32"]["median"], latency["fp32"]["cpu_median"]
     rows = []
     for name, lat in latency.items():
@@ -191,6 +188,40 @@ def _print_latency(args: argparse.Namespace, rows: list[dict]) -> None:
         total = sum(ms for _, _, ms in ops) or 1.0
         for op, n, ms in ops[:14]:
             print(f"| {op} | {n} | {ms:.1f} | {100 * ms / total:.0f} |")
+    for name, (times, macs) in getattr(args, "layer_rows", {}).items():
+        _print_layers(name, times, macs, args.layers,
+                      roof.fp32_gmacs if name == "fp32" else roof.int8_gmacs)
+
+
+#: Bands of a convolution's share of its precision's peak (--layers), upper bounds in %.
+_BANDS = (25, 50, 75, 90)
+
+
+def _print_layers(name: str, times: list, macs: dict[str, int], top: int, peak: float
+                  ) -> None:
+    """The ``top`` slowest convolutions of one model, each against its precision's peak,
+    and the convolutions' time per band of that share."""
+    total = sum(t.ms for t in times) or 1.0
+    convs = [t for t in times if t.name in macs]
+    print(f"\n## {name}: the {top} slowest convolutions (ORT per-node profile; % of the "
+          f"{peak:.1f} GMAC/s peak)\n")
+    print("| ms | % of run | GMAC/s | % of peak | op | output | MACs per output |")
+    print("|---:|---:|---:|---:|---|---|---|")
+    bands = dict.fromkeys((*_BANDS, None), 0.0)
+    for i, t in enumerate(convs):
+        rate = macs[t.name] / 1e6 / t.ms            # MAC per ms / 1e6 = GMAC/s
+        share = 100 * rate / peak
+        bands[next((b for b in _BANDS if share < b), None)] += t.ms
+        if i < top:
+            print(f"| {t.ms:.2f} | {100 * t.ms / total:.1f} | {rate:.1f} | {share:.0f} | "
+                  f"{t.op_type} | {'x'.join(map(str, t.output_shape))} | "
+                  f"{macs[t.name] // max(1, math.prod(t.output_shape))} |")
+    conv_ms = sum(t.ms for t in convs)
+    conv_rate = sum(macs.values()) / 1e6 / max(conv_ms, 1e-9)
+    lows = [f"< {b} %: {ms:.1f} ms" for b, ms in bands.items() if b is not None]
+    print(f"\n{name}: {len(convs)} convolutions, {conv_ms:.1f} ms of {total:.1f} "
+          f"({conv_rate:.1f} GMAC/s, {100 * conv_rate / peak:.0f} % of peak); by share of "
+          f"the peak: {', '.join(lows)}, >= {_BANDS[-1]} %: {bands[None]:.1f} ms")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -209,6 +240,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nodes", action="store_true",
                    help="also profile every model per node (ORT's profiler) and print where "
                         "the time goes per op type")
+    p.add_argument("--layers", type=int, default=0, metavar="N",
+                   help="also print each model's N slowest convolutions with their GMAC/s "
+                        "against the peak (ORT's profiler), and its convolution time per "
+                        "share of the peak")
     p.add_argument("--skip-latency", action="store_true")
     p.add_argument("--skip-accuracy", action="store_true")
     p.add_argument("--json", help="also write the results to this JSON file")

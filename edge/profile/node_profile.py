@@ -9,11 +9,15 @@ trace ORT writes (events of category ``Node`` whose name ends in
 ...) and returns the mean time per run of every node, in milliseconds.
 :func:`by_op` sums them per op type. The profiler's own overhead is a few
 microseconds per node, so per-node figures add up to slightly more than an
-unprofiled run.
+unprofiled run. :func:`conv_macs` gives each convolution's multiply-accumulates
+from its profiled output shape and its weight in :func:`optimised_graph`, so a
+node's GMAC/s can stand beside the machine's peak
+(:mod:`edge.profile.roofline`).
 
 Tested by ``tests/profile/test_node_profile.py`` (a two-node model: both nodes
 found, op types of the optimised graph, times positive and summing to about
-the run's wall time).
+the run's wall time; a plain and a grouped convolution's MACs against their
+closed form).
 """
 
 from __future__ import annotations
@@ -25,19 +29,22 @@ import os
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-__all__ = ["NodeTime", "by_op", "node_times"]
+__all__ = ["NodeTime", "by_op", "conv_macs", "node_times", "optimised_graph"]
 
 
 @dataclasses.dataclass(frozen=True)
 class NodeTime:
-    """One node of the optimised graph: its name, op type and mean time per run (ms)."""
+    """One node of the optimised graph: its name, op type, mean time per run (ms) and
+    its first output's shape as the profiler saw it (None when not recorded)."""
 
     name: str
     op_type: str
     ms: float
+    output_shape: tuple[int, ...] | None = None
 
 
 def node_times(model: str | os.PathLike[str], feed: Mapping[str, np.ndarray], *,
@@ -65,14 +72,79 @@ def node_times(model: str | os.PathLike[str], feed: Mapping[str, np.ndarray], *,
     kept = per_run[warmup:] if len(per_run) > warmup else per_run
     total: dict[str, float] = collections.defaultdict(float)
     kind: dict[str, str] = {}
+    shape: dict[str, tuple[int, ...] | None] = {}
     for run in kept:
         for ev in run:
             name = ev["name"][: -len("_kernel_time")]
             total[name] += ev["dur"] / 1e3
-            kind[name] = ev.get("args", {}).get("op_name", "?")
+            args = ev.get("args", {})
+            kind[name] = args.get("op_name", "?")
+            shape[name] = _first_shape(args.get("output_type_shape"))
     n = max(len(kept), 1)
-    return sorted((NodeTime(k, kind[k], v / n) for k, v in total.items()),
+    return sorted((NodeTime(k, kind[k], v / n, shape[k]) for k, v in total.items()),
                   key=lambda t: -t.ms)
+
+
+def _first_shape(typed: Any) -> tuple[int, ...] | None:
+    """The first shape of the profiler's ``[{"float": [1, 64, 80, 120]}, ...]``."""
+    if not typed or not isinstance(typed[0], dict) or not typed[0]:
+        return None
+    dims = next(iter(typed[0].values()))
+    return tuple(int(d) for d in dims) if isinstance(dims, list) else None
+
+
+def optimised_graph(model: str | os.PathLike[str], threads: int | None) -> Any:
+    """The ``onnx.GraphProto`` ONNX Runtime runs on the CPU (ORT_ENABLE_ALL, the dfm
+    library), as ORT writes it out; initialisers carry their dims, not their data."""
+    import onnx
+    import onnxruntime as ort
+
+    from edge._kernels import kernels
+
+    so = ort.SessionOptions()
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    if threads:
+        so.intra_op_num_threads = threads
+    so.log_severity_level = 3
+    with tempfile.TemporaryDirectory(prefix="dfm_opt.") as tmp:
+        so.optimized_model_filepath = str(Path(tmp) / "opt.onnx")
+        so.register_custom_ops_library(str(kernels.custom_op_library()))
+        ort.InferenceSession(str(model), so, providers=["CPUExecutionProvider"])
+        # the weights ORT wrote out are not needed (nor always found), only their dims
+        return onnx.load(so.optimized_model_filepath, load_external_data=False).graph
+
+
+#: The weight's input index per convolution op type of an optimised CPU graph (an NCHWc
+#: convolution keeps the op type "Conv" in its own domain).
+_CONV_WEIGHT = {"Conv": 1, "FusedConv": 1, "ConvInteger": 1, "QLinearConv": 3,
+                "NhwcQLinearConv": 3}
+
+
+def conv_macs(graph: Any, times: Sequence[NodeTime]) -> dict[str, int]:
+    """Multiply-accumulates per run of every convolution among ``times``.
+
+    A node's MACs are the product of its profiled output shape and of its
+    weight's dims but the first (C / groups x kh x kw): the shapes ORT runs,
+    so an NCHWc convolution's padding of the channels to its block is counted
+    as the work it is. Nodes without an output shape or a weight initialiser
+    of 4 dims are left out.
+
+    Args:
+        graph: :func:`optimised_graph` of the profiled model.
+        times: :func:`node_times` of it.
+
+    Returns:
+        node name -> MACs (int).
+    """
+    dims = {init.name: list(init.dims) for init in graph.initializer}
+    weight = {n.name: n.input[_CONV_WEIGHT[n.op_type]] for n in graph.node
+              if n.op_type in _CONV_WEIGHT and len(n.input) > _CONV_WEIGHT[n.op_type]}
+    out = {}
+    for t in times:
+        w = dims.get(weight.get(t.name, ""), [])
+        if t.output_shape and len(w) == 4:
+            out[t.name] = int(np.prod(t.output_shape)) * int(np.prod(w[1:]))
+    return out
 
 
 def _node_events_by_run(events: Sequence[dict]) -> list[list[dict]]:
