@@ -189,28 +189,29 @@ def _print_latency(args: argparse.Namespace, rows: list[dict]) -> None:
         for op, n, ms in ops[:14]:
             print(f"| {op} | {n} | {ms:.1f} | {100 * ms / total:.0f} |")
     for name, (times, macs) in getattr(args, "layer_rows", {}).items():
-        _print_layers(name, times, macs, args.layers,
-                      roof.fp32_gmacs if name == "fp32" else roof.int8_gmacs)
+        _print_layers(name, times, macs, args.layers, roof.fp32_gmacs, roof.int8_gmacs)
 
 
 #: Bands of a convolution's share of its precision's peak (--layers), upper bounds in %.
 _BANDS = (25, 50, 75, 90)
 
 
-def _print_layers(name: str, times: list, macs: dict[str, int], top: int, peak: float
-                  ) -> None:
-    """The ``top`` slowest convolutions of one model, each against its precision's peak,
-    and the convolutions' time per band of that share."""
+def _print_layers(name: str, times: list, macs: dict[str, int], top: int, fp32_peak: float,
+                  int8_peak: float) -> None:
+    """The ``top`` slowest convolutions of one model, each against its precision's peak
+    (int8 for the integer kernels, fp32 for the float ones an INT8 graph keeps), and
+    the convolutions' time per band of that share."""
     total = sum(t.ms for t in times) or 1.0
     convs = [t for t in times if t.name in macs]
     print(f"\n## {name}: the {top} slowest convolutions (ORT per-node profile; % of the "
-          f"{peak:.1f} GMAC/s peak)\n")
+          f"int8 peak {int8_peak:.1f} or fp32 peak {fp32_peak:.1f} GMAC/s)\n")
     print("| ms | % of run | GMAC/s | % of peak | op | output | MACs per output |")
     print("|---:|---:|---:|---:|---|---|---|")
     bands = dict.fromkeys((*_BANDS, None), 0.0)
     for i, t in enumerate(convs):
         rate = macs[t.name] / 1e6 / t.ms            # MAC per ms / 1e6 = GMAC/s
-        share = 100 * rate / peak
+        integer = t.op_type.startswith(("QLinear", "Nhwc", "ConvInteger"))
+        share = 100 * rate / (int8_peak if integer else fp32_peak)
         bands[next((b for b in _BANDS if share < b), None)] += t.ms
         if i < top:
             print(f"| {t.ms:.2f} | {100 * t.ms / total:.1f} | {rate:.1f} | {share:.0f} | "
@@ -218,10 +219,11 @@ def _print_layers(name: str, times: list, macs: dict[str, int], top: int, peak: 
                   f"{macs[t.name] // max(1, math.prod(t.output_shape))} |")
     conv_ms = sum(t.ms for t in convs)
     conv_rate = sum(macs.values()) / 1e6 / max(conv_ms, 1e-9)
-    lows = [f"< {b} %: {ms:.1f} ms" for b, ms in bands.items() if b is not None]
+    lows = [f"{lo}-{b} %: {ms:.1f} ms" for lo, (b, ms) in zip((0, *_BANDS), bands.items())
+            if b is not None]
     print(f"\n{name}: {len(convs)} convolutions, {conv_ms:.1f} ms of {total:.1f} "
-          f"({conv_rate:.1f} GMAC/s, {100 * conv_rate / peak:.0f} % of peak); by share of "
-          f"the peak: {', '.join(lows)}, >= {_BANDS[-1]} %: {bands[None]:.1f} ms")
+          f"({conv_rate:.1f} GMAC/s); by share of their peak: {', '.join(lows)}, "
+          f">= {_BANDS[-1]} %: {bands[None]:.1f} ms")
 
 
 def main(argv: list[str] | None = None) -> int:
