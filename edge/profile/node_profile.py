@@ -94,24 +94,20 @@ def _first_shape(typed: Any) -> tuple[int, ...] | None:
 
 
 def optimised_graph(model: str | os.PathLike[str], threads: int | None) -> Any:
-    """The ``onnx.GraphProto`` ONNX Runtime runs on the CPU (ORT_ENABLE_ALL, the dfm
-    library), as ORT writes it out; initialisers carry their dims, not their data."""
+    """The ``onnx.GraphProto`` ONNX Runtime runs on the CPU: the graph a
+    :func:`edge.runtime.create_session` session (its options, the model's own
+    session config, the dfm library) optimised, as ORT writes it out; initialisers
+    carry their dims, not their data."""
     import onnx
-    import onnxruntime as ort
 
-    from edge._kernels import kernels
+    from edge.runtime import create_session
 
-    so = ort.SessionOptions()
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    if threads:
-        so.intra_op_num_threads = threads
-    so.log_severity_level = 3
     with tempfile.TemporaryDirectory(prefix="dfm_opt.") as tmp:
-        so.optimized_model_filepath = str(Path(tmp) / "opt.onnx")
-        so.register_custom_ops_library(str(kernels.custom_op_library()))
-        ort.InferenceSession(str(model), so, providers=["CPUExecutionProvider"])
+        path = Path(tmp) / "opt.onnx"
+        create_session(model, providers=["CPUExecutionProvider"], threads=threads,
+                       save_optimised=path)
         # the weights ORT wrote out are not needed (nor always found), only their dims
-        return onnx.load(so.optimized_model_filepath, load_external_data=False).graph
+        return onnx.load(str(path), load_external_data=False).graph
 
 
 #: The weight's input index per convolution op type of an optimised CPU graph (an NCHWc
@@ -127,7 +123,8 @@ def conv_macs(graph: Any, times: Sequence[NodeTime]) -> dict[str, int]:
     weight's dims but the first (C / groups x kh x kw): the shapes ORT runs,
     so an NCHWc convolution's padding of the channels to its block is counted
     as the work it is. Nodes without an output shape or a weight initialiser
-    of 4 dims are left out.
+    of 4 dims are left out, and so are ConvTranspose (an FP32 graph's upsampling;
+    its work follows its input's size, not its output's) and the dfm op.
 
     Args:
         graph: :func:`optimised_graph` of the profiled model.

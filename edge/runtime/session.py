@@ -229,7 +229,9 @@ def create_session(model_path: str | os.PathLike[str], *,
                    resolved: ResolvedProviders | None = None,
                    build: bool = False,
                    memory: SessionMemory | None = None,
-                   profile_prefix: str | None = None) -> onnxruntime.InferenceSession:
+                   profile_prefix: str | None = None,
+                   save_optimised: str | os.PathLike[str] | None = None
+                   ) -> onnxruntime.InferenceSession:
     """An ONNX Runtime session for a model file.
 
     The providers and their options are resolved once
@@ -256,6 +258,9 @@ def create_session(model_path: str | os.PathLike[str], *,
         profile_prefix: turn on ORT's per-node profiler, its trace written to
             ``<prefix>_<date>.json`` by ``session.end_profiling()``
             (:mod:`edge.profile.node_profile`).
+        save_optimised: write the graph ORT optimised for these providers to this
+            ``.onnx`` file when the session is created (ORT's
+            ``optimized_model_filepath``; :func:`edge.profile.node_profile.optimised_graph`).
 
     Raises:
         InputError: missing/corrupt model, unavailable provider.
@@ -270,6 +275,8 @@ def create_session(model_path: str | os.PathLike[str], *,
     options.log_severity_level = 3
     _thread_options(options, threads, spinning, profile_prefix)
     _model_config(options, header)
+    if save_optimised is not None:
+        options.optimized_model_filepath = str(save_optimised)
     if resolved is None:
         resolved = resolve_providers(providers, fp16=fp16, int8_table=int8_table,
                                      engine_cache=engine_cache, timing_cache=timing_cache,
