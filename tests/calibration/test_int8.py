@@ -102,20 +102,13 @@ def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
     assert int8_custom.form == "custom"
 
 
-def test_upsampling_runs_as_one_uint8_block_copy_in_ort(int8_custom, custom, tmp_path):
+def test_upsampling_runs_as_one_uint8_block_copy_in_ort(int8_custom, custom):
     """calibration.rewrites rule 1 as ORT runs it: the optimised graph has no DepthToSpace,
     and of each upsampling's three Transposes only the block copy is left (the layout
     ones cancelled against those around the NHWC QLinearConv nodes)."""
-    import onnxruntime as ort
+    from edge.profile.node_profile import optimised_graph
 
-    from edge._kernels import kernels
-
-    so = ort.SessionOptions()
-    so.log_severity_level = 3
-    so.optimized_model_filepath = str(tmp_path / "opt.onnx")
-    so.register_custom_ops_library(str(kernels.custom_op_library()))
-    ort.InferenceSession(str(int8_custom.path), so, providers=["CPUExecutionProvider"])
-    ops = [n for n in onnx.load(so.optimized_model_filepath).graph.node]
+    ops = list(optimised_graph(int8_custom.path, None).node)
     upsampling = sum(n.op_type == "ConvTranspose" for n in custom.graph.node)
     shuffles = [n for n in ops if n.op_type == "Transpose" and list(n.attribute[0].ints)
                 == [0, 1, 3, 2, 4, 5]]
