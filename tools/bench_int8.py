@@ -62,13 +62,6 @@ VARIANTS: dict[str, dict] = {
 }
 
 
-def _optimised_ops(path: Path, threads: int) -> collections.Counter:
-    """Op counts of the graph ONNX Runtime actually runs (ORT_ENABLE_ALL, CPU)."""
-    from edge.profile.node_profile import optimised_graph
-
-    return collections.Counter(n.op_type for n in optimised_graph(path, threads).node)
-
-
 def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     from calibration.int8 import Int8Options, quantize_int8
     from calibration.int8.report import _size_mb, round_robin_latency
@@ -111,19 +104,20 @@ def bench_latency(args: argparse.Namespace, work: Path) -> list[dict]:
     args.roofline = args.roofline.best(measure_roofline(args.threads))
     macs = summarise([args.setup], height=args.height, width=args.width,
                      overrides=overrides, latency=False)[0].macs
+    # the graphs ORT runs: their op counts below, and the convolutions' weights (--layers)
+    graphs = {name: optimised_graph(path, args.threads) for name, path in paths.items()}
     if args.nodes or args.layers:
         args.node_rows, args.layer_rows = {}, {}
         for name, path in paths.items():
             times = node_times(path, feed, threads=args.threads, runs=3)
             args.node_rows[name] = by_op(times)
             if args.layers:
-                args.layer_rows[name] = (times, conv_macs(optimised_graph(path, args.threads),
-                                                          times))
+                args.layer_rows[name] = (times, conv_macs(graphs[name], times))
     base, cpu_base = latency["fp32"]["median"], latency["fp32"]["cpu_median"]
     rows = []
     for name, lat in latency.items():
         med, cpu_med = lat["median"], lat["cpu_median"]
-        ops = _optimised_ops(paths[name], args.threads)
+        ops = collections.Counter(n.op_type for n in graphs[name].node)
         integer = sum(v for k, v in ops.items() if k.startswith(("QLinear", "QGemm",
                                                                   "ConvInteger", "MatMulInteger")))
         peak = args.roofline.fp32_gmacs if name == "fp32" else args.roofline.int8_gmacs
