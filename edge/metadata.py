@@ -22,8 +22,10 @@ __all__ = [
     "RGB",
     "SECOND",
     "ModelMetadata",
+    "decision_point",
     "logits_of",
     "model_feed",
+    "parse_decision",
 ]
 
 #: The network's tensor names (BRIEF §9): inputs ``rgb`` (N, 3, H, W) and ``second``
@@ -62,7 +64,8 @@ class ModelMetadata:
         form: ``torch`` (checkpoint) or the ONNX form ``custom`` /
             ``standard`` / ``tensorrt``.
         dfm_op_version: version of the dynamic channel-wise op contract.
-        extra: optional keys (``precision``, ``config`` ...) kept verbatim.
+        extra: optional keys (``precision``, ``config`` ...) kept verbatim;
+            ``anomaly_prob`` is the model's operating point (:attr:`operating_point`).
     """
 
     setup: str
@@ -83,6 +86,27 @@ class ModelMetadata:
     @property
     def num_classes(self) -> int:
         return len(self.class_names)
+
+    @property
+    def operating_point(self) -> tuple[int, float] | None:
+        """``(anomaly class index, probability threshold)`` of the optional key
+        ``anomaly_prob`` (:attr:`edge.model_config.ModelConfig.anomaly_prob`), for
+        :func:`edge.postprocess.class_map`; None (argmax) without the key.
+
+        Raises:
+            InputError: the key is not a probability in (0, 1), or the model has no
+                ``anomaly`` class.
+        """
+        value = self.extra.get("anomaly_prob")
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
+            raise InputError(f"the model's metadata anomaly_prob={value!r} is not a "
+                             f"probability in (0, 1); re-export the model with edge-export")
+        if "anomaly" not in self.class_names:
+            raise InputError(f"the model's metadata has anomaly_prob but no 'anomaly' class "
+                             f"({', '.join(self.class_names)}); re-export it with edge-export")
+        return self.class_names.index("anomaly"), float(value)
 
     # ------------------------------------------------------------------ native dicts
     def to_dict(self) -> dict[str, Any]:
@@ -149,14 +173,60 @@ class ModelMetadata:
         from edge.model_config import resolved_second_norm
 
         mean, std = resolved_second_norm(cfg)
+        extra = dict(extra or {})
+        if getattr(cfg, "anomaly_prob", None) is not None:
+            extra["anomaly_prob"] = float(cfg.anomaly_prob)
         return cls(
             setup=cfg.setup, depth=cfg.depth, second_modality=cfg.second_modality,
             second_channels=cfg.second_channels, input_height=cfg.input_height,
             input_width=cfg.input_width, class_names=tuple(cfg.class_names),
             rgb_mean=tuple(cfg.rgb_mean), rgb_std=tuple(cfg.rgb_std),
             second_mean=mean, second_std=std, form=form, dfm_op_version=op_version,
-            extra=dict(extra or {}),
+            extra=extra,
         )
+
+
+def parse_decision(decision: Any) -> str | float:
+    """``model``, ``argmax`` or an anomaly probability threshold in (0, 1) (from a number
+    or its text); ConfigError naming the choices otherwise."""
+    from edge.errors import ConfigError
+
+    text = str(decision).strip().lower()
+    if text in ("model", "argmax"):
+        return text
+    try:
+        t = float(text)
+    except ValueError:
+        t = float("nan")
+    if not 0 < t < 1:
+        raise ConfigError(f"decision: {decision!r} is not 'model', 'argmax' or an anomaly "
+                          f"probability in (0, 1), e.g. 0.8")
+    return t
+
+
+def decision_point(meta: ModelMetadata, decision: Any = "model") -> tuple[int, float] | None:
+    """The operating point a consumer applies (``edge-eval --set decision=``, ``edge-run
+    --decision``): ``model`` (the model's own, argmax without one), ``argmax``, or an
+    anomaly probability threshold in (0, 1) (:func:`parse_decision`).
+
+    Returns:
+        ``(anomaly class index, threshold)`` for :func:`edge.postprocess.class_map`, or None.
+
+    Raises:
+        ConfigError: ``decision`` is none of those, or a threshold for a model with no
+            ``anomaly`` class.
+    """
+    from edge.errors import ConfigError
+
+    choice = parse_decision(decision)
+    if choice == "model":
+        return meta.operating_point
+    if choice == "argmax":
+        return None
+    if "anomaly" not in meta.class_names:
+        raise ConfigError(f"decision: {decision!r} needs an 'anomaly' class; the model has "
+                          f"{', '.join(meta.class_names)}")
+    return meta.class_names.index("anomaly"), float(choice)
 
 
 def model_feed(rgb: Any, second: Any) -> dict[str, Any]:

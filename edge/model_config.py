@@ -71,6 +71,12 @@ class ModelConfig:
         rgb_mean, rgb_std: RGB normalisation (on [0, 1] values), ImageNet's.
         second_mean, second_std: second-modality normalisation per channel;
             empty means the modality's default (``kernels.MODALITY_DEFAULT_NORM``).
+        anomaly_prob: the trained model's operating point: a pixel is a road
+            anomaly where the softmax probability of the ``anomaly`` class is
+            ``>=`` this, elsewhere the most probable of the other classes
+            (:func:`edge.postprocess.class_map`); None = plain argmax. Set by
+            ``edge-train --set operating_point=true`` from the validation labels,
+            or by hand (``--set anomaly_prob=0.8``); carried into the metadata.
     """
 
     setup: str = "A"
@@ -97,6 +103,7 @@ class ModelConfig:
     rgb_std: tuple[float, ...] = (0.229, 0.224, 0.225)
     second_mean: tuple[float, ...] = ()
     second_std: tuple[float, ...] = ()
+    anomaly_prob: float | None = None
 
     def __post_init__(self) -> None:
         _validate_model(self)
@@ -198,6 +205,13 @@ def _validate_model(cfg: ModelConfig) -> None:
                               f"{min(chans[p - 1] for p in cfg.fusion_points)} or 0")
     if cfg.da_alpha <= 0:
         raise ConfigError(f"da_alpha: must be > 0, got {cfg.da_alpha}")
+    if cfg.anomaly_prob is not None:
+        if not 0 < cfg.anomaly_prob < 1:
+            raise ConfigError(f"anomaly_prob: the anomaly probability threshold must be in "
+                              f"(0, 1), e.g. 0.8, or null for argmax; got {cfg.anomaly_prob}")
+        if "anomaly" not in cfg.class_names:
+            raise ConfigError(f"anomaly_prob: the model has no 'anomaly' class "
+                              f"({', '.join(cfg.class_names)}); leave it null")
 
 
 def resolved_second_norm(cfg: ModelConfig) -> tuple[tuple[float, ...], tuple[float, ...]]:

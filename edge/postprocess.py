@@ -42,8 +42,16 @@ def to_source_resolution(probs: np.ndarray, height: int, width: int) -> np.ndarr
     return up.astype(np.float32, copy=False)
 
 
-def class_map(probs: np.ndarray) -> np.ndarray:
-    """(K, H, W) probabilities or logits -> (H, W) uint8 class ids (argmax; K <= 256).
+def class_map(probs: np.ndarray, operating_point: tuple[int, float] | None = None
+              ) -> np.ndarray:
+    """(K, H, W) probabilities or logits -> (H, W) uint8 class ids (K <= 256).
+
+    Without ``operating_point``: argmax. With ``(a, t)`` (a model's
+    :attr:`edge.metadata.ModelMetadata.operating_point`; ``probs`` must then be
+    probabilities): class ``a`` where ``probs[a] >= t``, elsewhere the argmax of the
+    other classes. That is the decision of the anomaly class's precision-recall
+    curve at threshold ``t`` (:class:`edge.metrics.curves.ScoreHistogram`
+    predicts positive at ``>=``), so its IoU there is the curve's.
 
     The first class wins a tie, as ``np.argmax``; a NaN never wins. One running
     maximum over the K planes: ``argmax(axis=0)`` of a (K, H, W) array walks K
@@ -51,13 +59,17 @@ def class_map(probs: np.ndarray) -> np.ndarray:
     here (one thread): the inference stage's post-processing, on top of the
     geometry stage's ~20 ms of CPU per frame.
     """
-    best = probs[0]
-    ids = np.zeros(probs.shape[1:], np.uint8)
-    for k in range(1, probs.shape[0]):
+    skip = None if operating_point is None else int(operating_point[0])
+    planes = [k for k in range(probs.shape[0]) if k != skip]
+    best = probs[planes[0]]
+    ids = np.full(probs.shape[1:], planes[0], np.uint8)
+    for k in planes[1:]:
         higher = probs[k] > best
         best = np.maximum(best, probs[k])
         ids *= ~higher
         ids += higher.view(np.uint8) * np.uint8(k)
+    if operating_point is not None:
+        ids[probs[skip] >= np.float32(operating_point[1])] = skip
     return ids
 
 

@@ -48,3 +48,25 @@ def test_tensor_names_are_brief_9s():
     assert logits_of({LOGITS: 5}) == 5
     with pytest.raises(InputError, match="x.onnx has outputs \\['out'\\], not 'logits'"):
         logits_of({"out": 5}, "x.onnx")
+
+
+def test_the_operating_point_travels_from_the_config_through_onnx_props():
+    from edge.errors import ConfigError
+    from edge.metadata import decision_point
+
+    meta = _meta(anomaly_prob=0.35)
+    back = ModelMetadata.from_props(meta.to_props())
+    assert back.extra["anomaly_prob"] == 0.35 and back.operating_point == (2, 0.35)
+    assert _meta().operating_point is None and "anomaly_prob" not in _meta().extra
+    assert decision_point(back) == (2, 0.35) and decision_point(back, "argmax") is None
+    assert decision_point(_meta(), "0.8") == (2, 0.8) and decision_point(_meta()) is None
+    for bad in ("maybe", "1.5", "0"):
+        with pytest.raises(ConfigError, match="'model', 'argmax' or an anomaly probability"):
+            decision_point(back, bad)
+    with pytest.raises(ConfigError, match="anomaly_prob: the anomaly probability threshold"):
+        load_model_config("E", {"anomaly_prob": 1.0})
+    with pytest.raises(ConfigError, match="no 'anomaly' class"):
+        load_model_config("E", {"anomaly_prob": 0.5, "num_classes": 2,
+                                "class_names": ["background", "road"]})
+    with pytest.raises(InputError, match="anomaly_prob=2 is not a probability"):
+        _ = ModelMetadata.from_props({**meta.to_props(), "anomaly_prob": "2"}).operating_point

@@ -62,3 +62,18 @@ def test_class_map_is_numpys_argmax_with_ties_to_the_first_class():
         assert got.dtype == np.uint8 and got.shape == (17, 23)
         np.testing.assert_array_equal(got, scores.argmax(axis=0))
     assert class_map(np.zeros((3, 2, 2), np.float32)).max() == 0
+
+
+def test_class_map_at_an_operating_point_is_the_threshold_then_the_argmax_of_the_rest():
+    rng = np.random.default_rng(4)
+    probs = softmax(rng.normal(0, 2, (3, 31, 37)).astype(np.float32))
+    for t in (0.05, 0.3, 0.5, 0.9):
+        got = class_map(probs, (2, t))
+        rest = np.where(probs[1] > probs[0], 1, 0)        # the argmax of classes 0 and 1
+        np.testing.assert_array_equal(got, np.where(probs[2] >= np.float32(t), 2, rest))
+    # an operating point below every other class's probability paints everything anomaly,
+    # one above 1 nothing; the anomaly class elsewhere than last works the same
+    assert (class_map(probs, (2, 1e-9)) == 2).all() and not (class_map(probs, (2, 1.0)) == 2).any()
+    swapped = probs[[2, 0, 1]]
+    np.testing.assert_array_equal(class_map(swapped, (0, 0.4)),
+                                  np.where(probs[2] >= 0.4, 0, np.where(probs[1] > probs[0], 2, 1)))

@@ -202,29 +202,40 @@ def _with_truth(inputs: Path, truth: Path, out: Path, *, keep_ignore: bool = Fal
     return out
 
 
-def _train(data: list[Path], out: Path, args: argparse.Namespace) -> Path:
+def _train(data: list[Path], out: Path, args: argparse.Namespace,
+           val: list[Path] | None = None) -> Path:
+    """The network trained on ``data``; with ``val`` (label folders, no ground truth for
+    the geometry-label model) its operating point is chosen there (``operating_point``)."""
     from edge.training.engine import train
 
     overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": args.epochs,
                  "input_height": args.input[0], "input_width": args.input[1],
                  "val_fraction": 0.0, "cache_dir": str(out.parent / "cache"),
-                 **parse_set_args(args.overrides)}
-    result = train(SMOKE_RECIPE.setup, data, out_dir=out, overrides=overrides,
-                   device=args.device, progress=False)
+                 "operating_point": bool(val), **parse_set_args(args.overrides)}
+    result = train(SMOKE_RECIPE.setup, data, val_data=val or None, out_dir=out,
+                   overrides=overrides, device=args.device, progress=False)
     return result.last
 
 
-def _model_scores(checkpoint: Path, data: list[Path], device: str
+def _model_scores(checkpoint: Path, data: list[Path], device: str, decision: str = "model"
                   ) -> tuple[float, float, float]:
     """(drivable IoU, anomaly IoU, anomaly precision), 0..1, every labelled pixel of the
-    folders ``data``."""
+    folders ``data``; ``decision``: ``model`` (its operating point) or ``argmax``."""
     from edge.evaluation import EvalConfig, evaluate
 
-    config = EvalConfig(resolution="source", batch=8, device=device)
+    config = EvalConfig(resolution="source", batch=8, device=device, decision=decision)
     m = evaluate(checkpoint, _frames(data), config=config, dataset_name="test").metrics
     c = m["classes"]
     return (c["drivable"]["iou"] / 100.0, c["anomaly"]["iou"] / 100.0,
             c["anomaly"]["precision"] / 100.0)
+
+
+def _point(checkpoint: Path) -> str:
+    """The checkpoint's operating point, for the table's note."""
+    from edge.models import read_checkpoint
+
+    t = read_checkpoint(checkpoint)["config"].get("anomaly_prob")
+    return "argmax" if t is None else f"anomaly where p >= {t:.3f}"
 
 
 def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, float, float, str]]:
@@ -235,17 +246,23 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
                                 args.seed)
     test_drives = write_drives(work / "test", scene, args.test_frames, args.test_drives,
                                args.seed + 10_000)
+    val_drives = write_drives(work / "val", scene, args.val_drives * (
+        args.train_frames // args.drives), args.val_drives, args.seed + 20_000) \
+        if args.val_drives else []
     stereo = pipeline_config(disparity="stereo")
     labels_config = LabelConfig(margin=args.margin, border=args.border)
     t0 = time.perf_counter()
     train_geo, train_share = _label(train_drives, work / "train_geo", stereo, labels_config)
     test_geo, test_share = _label(test_drives, work / "test_geo", stereo, labels_config)
+    val_geo = _label(val_drives, work / "val_geo", stereo, labels_config)[0] \
+        if val_drives else []
     t_label = time.perf_counter() - t0
 
     def with_truth(geo: list[Path], truth: list[Path], out: str, **kw) -> list[Path]:
         return [_with_truth(g, t, work / out / g.name, **kw) for g, t in zip(geo, truth)]
 
     train_gt = with_truth(train_geo, train_drives, "train_gt")
+    val_gt = with_truth(val_geo, val_drives, "val_gt")
     test_eval = with_truth(test_geo, test_drives, "test_eval")
     test_labelled = with_truth(test_geo, test_drives, "test_labelled", keep_ignore=True)
 
@@ -263,18 +280,25 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
              f"{100 * labels.kept / labels.total:.0f}% labelled (train: "
              f"{100 * train_share:.0f}%, test: {100 * test_share:.0f}%)")]
     t0 = time.perf_counter()
-    a = _train(train_geo, work / "run_geo", args)
+    a = _train(train_geo, work / "run_geo", args, val_geo)
     t_a = time.perf_counter() - t0
     t0 = time.perf_counter()
-    b = _train(train_gt, work / "run_gt", args)
+    b = _train(train_gt, work / "run_gt", args, val_gt)
     t_b = time.perf_counter() - t0
-    rows.append(("model trained on geometry labels", *_model_scores(a, test_eval, args.device),
-                 f"no ground truth; {t_a:.0f} s"))
-    rows.append(("the same model, the labels' labelled pixels",
-                 *_model_scores(a, test_labelled, args.device),
-                 "the pixels of the labels' row"))
-    rows.append(("model trained on ground truth", *_model_scores(b, test_eval, args.device),
-                 f"same inputs and budget; {t_b:.0f} s"))
+    decisions = ("model", "argmax") if val_drives else ("model",)
+    for decision in decisions:
+        how = _point(a) if decision == "model" else "argmax"
+        rows.append((f"model trained on geometry labels ({how})",
+                     *_model_scores(a, test_eval, args.device, decision),
+                     f"no ground truth; {t_a:.0f} s"))
+        rows.append(("the same model, the labels' labelled pixels",
+                     *_model_scores(a, test_labelled, args.device, decision),
+                     "the pixels of the labels' row"))
+    for decision in decisions:
+        how = _point(b) if decision == "model" else "argmax"
+        rows.append((f"model trained on ground truth ({how})",
+                     *_model_scores(b, test_eval, args.device, decision),
+                     f"same inputs and budget; {t_b:.0f} s"))
     print(f"(labelling {args.train_frames + args.test_frames} frames: {t_label:.1f} s)")
     return rows
 
@@ -323,6 +347,10 @@ def main() -> None:
                    help="the training frames are this many drives (sequences of own seeds)")
     p.add_argument("--test-frames", type=int, default=48)
     p.add_argument("--test-drives", type=int, default=4)
+    p.add_argument("--val-drives", type=int, default=4,
+                   help="more drives, labelled by the geometry only, where each model's "
+                        "operating point is chosen (ground truth for the ground-truth "
+                        "model); 0: argmax only, no validation")
     p.add_argument("--input", type=int, nargs=2, default=(192, 256), metavar=("H", "W"),
                    help="network input size, pixels (the scenes are 240 x 320)")
     p.add_argument("--epochs", type=int, default=6)
@@ -361,7 +389,8 @@ def main() -> None:
         work = args.work or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
         print(f"\nSelf-supervised on synthetic sequences ({args.train_frames} training frames "
-              f"in {args.drives} drives, {args.test_frames} held-out in {args.test_drives}, "
+              f"in {args.drives} drives, {args.val_drives} validation drives, "
+              f"{args.test_frames} held-out in {args.test_drives}, "
               f"320x240, network {args.input[1]}x{args.input[0]}, {args.epochs} epochs, "
               f"seed {args.seed}, labels --margin {args.margin:g} --border {args.border}"
               f"{', --set ' + ' '.join(args.overrides) if args.overrides else ''})\n")

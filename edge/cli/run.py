@@ -50,6 +50,8 @@ examples:
   edge-run --camera 0,1 --rig rig.yaml --out runs/pair --drop oldest
   edge-run --video walk.mp4 --rig rig.yaml --model e.onnx --out runs/walk
   edge-run --images /data/gmrp --model e.onnx --out runs/gmrp --save-masks
+  edge-run --images /data/gmrp --model selfsup.onnx --set decision=argmax --out runs/am
+                     # argmax instead of the model's operating point (edge-train)
   edge-run --images kitti_road --set stereo.num_disparities=128 --out runs/kitti
   edge-run --demo --set geometry.anomaly_threshold=1.5 --set dt.delta=30 --out runs/t
   edge-run --camera 0 --rig rig.yaml --model e.onnx --set stereo.downscale=2 --out runs/c
@@ -58,7 +60,7 @@ examples:
 
 on a Jetson (TensorRT builds its engine once, minutes; later starts load it from the cache):
   edge-run --build-engine --model e.onnx --providers tensorrt --fp16 --engine-cache ~/trt
-  edge-run --camera 0 --rig rig.yaml --model e.onnx --providers tensorrt --fp16 \
+  edge-run --camera 0 --rig rig.yaml --model e.onnx --providers tensorrt --fp16 \\
            --engine-cache ~/trt --out runs/cam
 """
 
@@ -121,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 1.0)")
     p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
                    help="override (repeatable): stereo.<field>, geometry.<field>, dt.<field>, "
-                        "disparity, roll, threads, geometry_threads, geometry_nice")
+                        "disparity, roll, threads, geometry_threads, geometry_nice, decision "
+                        "(model | argmax | an anomaly probability: how a model's pixels get "
+                        "their class)")
     p.add_argument("--providers", help="ONNX Runtime providers, comma-separated (cpu,cuda,...)")
     p.add_argument("--threads", type=int, help="ONNX Runtime intra-op threads")
     add_provider_arguments(p)

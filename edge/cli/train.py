@@ -19,7 +19,10 @@ resumable with --resume) and, at the end, curve.png (loss and validation IoU per
 --set takes any ModelConfig key (depth, width, dfm_groups, input_height,
 second_modality ...) or TrainConfig key (lr, momentum, weight_decay, lr_decay,
 warmup_steps, optimizer, epochs, batch_size, crop, flip, class_weights, freeze_bn,
-head_bias, val_fraction, train_list, val_list, cache, delta, roll, log_every ...).
+head_bias, val_fraction, train_list, val_list, cache, delta, roll, log_every,
+operating_point ...). operating_point=true saves with the weights the anomaly probability
+threshold of the best validation anomaly IoU (ModelConfig anomaly_prob), which
+edge-export, edge-eval and edge-run apply instead of argmax.
 
 examples:
   edge-train --setup E --data data/gmrp_train --val-data data/gmrp_val --out runs/e \\
@@ -27,8 +30,8 @@ examples:
   edge-train --setup E --data data/gmrp --set val_list=splits/val.txt --out runs/e \\
       --init-checkpoint RTFNet_50.pth
   edge-train --resume runs/e/last.pt --epochs 150          # continue to epoch 150
-  edge-train --setup E --data labels/drive1 --data labels/drive2 --data labels/drive3 \
-      --val-data labels/drive4 --val-data labels/drive5 --out runs/selfsup  # drives
+  edge-train --setup E --data labels/drive1 --data labels/drive2 --data labels/drive3 \\
+      --val-data labels/drive4 --set operating_point=true --out runs/selfsup  # drives
   edge-train --setup E --set depth=18 --set input_height=64 --set input_width=96 \\
       --data out/synth --set val_fraction=0.2 --epochs 5 --out runs/tiny
   torchrun --standalone --nproc_per_node=4 --no-python edge-train --setup E \\

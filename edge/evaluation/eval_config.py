@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from edge.errors import ConfigError
+from edge.metadata import parse_decision
 from edge.overrides import apply_overrides
 
 __all__ = ["RESOLUTIONS", "EvalConfig", "load_eval_config"]
@@ -47,6 +48,10 @@ class EvalConfig:
             (a guard for scripts that evaluate several models).
         limit: evaluate only the first N frames (0 = all).
         frame_list: file naming the frames to evaluate, one per line (a split file).
+        decision: how pixels get their class (:func:`edge.metadata.decision_point`):
+            ``model`` (the model's operating point, argmax without one), ``argmax``,
+            or an anomaly probability threshold (``0.8``). Curves and AP do not
+            depend on it.
     """
 
     batch: int = 1
@@ -67,6 +72,7 @@ class EvalConfig:
     second_modality: str = ""
     limit: int = 0
     frame_list: str = ""
+    decision: str = "model"
 
     def __post_init__(self) -> None:
         if self.batch < 1:
@@ -81,6 +87,7 @@ class EvalConfig:
                               f"{', '.join(RESOLUTIONS)}")
         if self.delta < 0:
             raise ConfigError(f"delta: must be >= 0 pixels, got {self.delta}")
+        parse_decision(self.decision)
 
 
 def provider_options(cfg: EvalConfig) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from edge.evaluation.eval_config import EvalConfig, provider_options
 from edge.evaluation.report import plot_pr_curves, write_overlay
 from edge.evaluation.runners import describe_runner, fixed_batch, load_runner
 from edge.io import write_json_atomic, write_text_atomic
-from edge.metadata import RGB, SECOND, ModelMetadata, logits_of, model_feed
+from edge.metadata import RGB, SECOND, ModelMetadata, decision_point, logits_of, model_feed
 from edge.metrics import KittiRoadMetrics, SegmentationMetrics, format_metrics_table
 from edge.metrics.segmentation import benchmark_class_indices
 from edge.overrides import config_to_dict
@@ -146,7 +146,7 @@ class _Tally:
             self.kitti.update(full[self.road_index], frame.label, calib)
         if overlay:
             self.pending.append((self.overlay_dir / f"{frame.name}.png", frame.rgb,
-                                 class_map(full), frame.label))
+                                 class_map(full, self.seg.operating_point), frame.label))
 
     def write_overlays(self) -> None:
         """Write the overlays kept by :meth:`add` (after the last frame)."""
@@ -261,7 +261,9 @@ def evaluate(model: str | os.PathLike[str] | Runner,
         resolution = cfg.resolution if cfg.resolution != "auto" else (
             "source" if chosen_layout == "kitti" else "network")
         options = kernels.DTOptions(delta=cfg.delta)
-        tally = _Tally(SegmentationMetrics(meta.class_names, bins=cfg.bins),
+        point = decision_point(meta, cfg.decision)
+        tally = _Tally(SegmentationMetrics(meta.class_names, bins=cfg.bins,
+                                           operating_point=point),
                        KittiRoadMetrics(bev=cfg.kitti_bev) if chosen_layout == "kitti" else None,
                        benchmark_class_indices(meta.class_names).get("drivable"), resolution,
                        out / "overlays" if out is not None else None, cfg.overlays)
@@ -279,8 +281,10 @@ def evaluate(model: str | os.PathLike[str] | Runner,
         extra["kitti"] = {view: {k: _pct(v) for k, v in s.items()}
                           for view, s in tally.kitti.result().items()}
     metrics = result.to_json(setup=meta.setup, dataset=name, **extra)
+    decided = "argmax" if point is None else \
+        f"{meta.class_names[point[0]]} where p >= {point[1]:g}"
     title = (f"{meta.setup} ({described['kind']}, {meta.second_modality}) on "
-             f"{name}: {len(indices)} frames, {resolution} resolution")
+             f"{name}: {len(indices)} frames, {resolution} resolution, {decided}")
     table = format_metrics_table(metrics, title=title)
     if tally.kitti is not None:
         table += "\n\n" + format_kitti_table(metrics["kitti"])

@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-__all__ = ["PRCurve", "ScoreHistogram", "max_fscore", "voc_ap", "voc_ap_11"]
+__all__ = ["PRCurve", "ScoreHistogram", "max_fscore", "max_iou", "voc_ap", "voc_ap_11"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,6 +116,23 @@ def max_fscore(recall: np.ndarray, precision: np.ndarray) -> tuple[float, int]:
         return math.nan, -1
     k = int(np.nanargmax(f))
     return float(f[k]), k
+
+
+def max_iou(curve: PRCurve) -> tuple[float, float]:
+    """Largest IoU ``TP / (P + FP)`` over the thresholds of a curve, and its threshold.
+
+    The IoU of the class when "positive at ``>=`` threshold" decides it (the
+    decision of :func:`edge.postprocess.class_map` at an operating point; the
+    other classes do not change this class's IoU). The highest threshold wins a tie.
+
+    Returns:
+        ``(iou, threshold)``; ``(NaN, NaN)`` when the class has no positives.
+    """
+    if curve.positives == 0:
+        return math.nan, math.nan
+    iou = curve.tp / (curve.positives + curve.fp)
+    k = int(np.argmax(iou))
+    return float(iou[k]), float(curve.thresholds[k])
 
 
 class ScoreHistogram:

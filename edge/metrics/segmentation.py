@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from edge.metrics.confusion import IGNORE_INDEX, ConfusionMatrix
-from edge.metrics.curves import PRCurve, ScoreHistogram
+from edge.metrics.curves import PRCurve, ScoreHistogram, max_iou
 
 __all__ = [
     "BENCHMARK_CLASSES",
@@ -81,6 +81,12 @@ class SegmentationResult:
         class_names: the model's class names (rows / columns of ``confusion``).
         curves: benchmark class name -> its precision-recall curve.
         pixels: counted (non-void) pixels.
+        best_threshold: benchmark class name -> ``(IoU, threshold)`` of
+            :func:`edge.metrics.curves.max_iou`: the operating point where that
+            class alone decides at ``>=`` threshold (``edge-train --set
+            operating_point=true`` takes the anomaly class's from validation).
+        operating_point: the ``(class index, threshold)`` the confusion matrix was
+            counted at (None: argmax).
     """
 
     classes: dict[str, dict[str, float]]
@@ -91,10 +97,14 @@ class SegmentationResult:
     class_names: tuple[str, ...]
     curves: dict[str, PRCurve]
     pixels: int
+    best_threshold: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    operating_point: tuple[int, float] | None = None
 
     def to_json(self, *, setup: str, dataset: str, **extra: Any) -> dict[str, Any]:
         """The BRIEF §9 metrics file: ``{"setup", "dataset", "classes", "mfscore", "miou",
-        "map"}`` in percent, then ``extra`` keys, the pixel count and the confusion matrix."""
+        "map"}`` in percent, then ``extra`` keys, ``decision`` (``"argmax"`` or ``{"class",
+        "threshold"}``: how the confusion was counted), ``best_threshold`` (class ->
+        ``{"iou"`` percent, ``"threshold"}``), the pixel count and the confusion matrix."""
         out: dict[str, Any] = {
             "setup": setup,
             "dataset": dataset,
@@ -105,6 +115,12 @@ class SegmentationResult:
             "map": _pct(self.map),
         }
         out.update(extra)
+        op = self.operating_point
+        out["decision"] = "argmax" if op is None else {
+            "class": self.class_names[op[0]], "threshold": op[1]}
+        out["best_threshold"] = {
+            name: {"iou": _pct(iou), "threshold": None if math.isnan(t) else t}
+            for name, (iou, t) in self.best_threshold.items()}
         out["pixels"] = self.pixels
         out["confusion"] = {"class_names": list(self.class_names),
                             "matrix": self.confusion.tolist()}
@@ -118,10 +134,15 @@ class SegmentationMetrics:
         class_names: the model's classes (one per logits channel).
         bins: probability levels of the AP histograms (1000: thresholds k/1000).
         ignore_index: void label value (not counted).
+        operating_point: ``(class index, threshold)``: count the confusion matrix
+            at a model's operating point (:func:`edge.postprocess.class_map`);
+            None: argmax. The curves and AP do not depend on it.
     """
 
     def __init__(self, class_names: Sequence[str], *, bins: int = 1000,
-                 ignore_index: int = IGNORE_INDEX) -> None:
+                 ignore_index: int = IGNORE_INDEX,
+                 operating_point: tuple[int, float] | None = None) -> None:
+        self.operating_point = operating_point
         self.class_names = tuple(str(n) for n in class_names)
         self.ignore_index = int(ignore_index)
         self.confusion = ConfusionMatrix(len(self.class_names), ignore_index)
@@ -150,7 +171,13 @@ class SegmentationMetrics:
         if p.shape[1] != len(self.class_names):
             raise ValueError(f"probs have {p.shape[1]} classes; the metrics were set up for "
                              f"{len(self.class_names)} ({', '.join(self.class_names)})")
-        self.confusion.update(lab, p.argmax(axis=1))
+        if self.operating_point is None:
+            predicted = p.argmax(axis=1)
+        else:
+            from edge.postprocess import class_map  # OpenCV, only for this decision
+
+            predicted = np.stack([class_map(frame, self.operating_point) for frame in p])
+        self.confusion.update(lab, predicted)
         valid = lab != self.ignore_index
         for name, idx in self.indices.items():
             self.histograms[name].update(p[:, idx], lab == idx, valid)
@@ -194,6 +221,8 @@ class SegmentationMetrics:
             class_names=self.class_names,
             curves=curves,
             pixels=self.confusion.total,
+            best_threshold={name: max_iou(curve) for name, curve in curves.items()},
+            operating_point=self.operating_point,
         )
 
 

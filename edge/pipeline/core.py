@@ -40,7 +40,7 @@ from edge.geometry.anomaly import Persistence
 from edge.geometry.disparity import DISPARITY_SOURCES, frame_disparity
 from edge.geometry.segment import noise_sensor, segment_geometry
 from edge.geometry.stereo import StereoMatcher
-from edge.metadata import ModelMetadata, logits_of
+from edge.metadata import ModelMetadata, decision_point, logits_of
 from edge.pipeline.model import pipeline_runner
 from edge.pipeline.pipeline_config import (
     GEOMETRY_CLASS_NAMES,
@@ -131,11 +131,13 @@ class Pipeline:
         self.runner: Runner | None = None
         self.metadata: ModelMetadata | None = None
         self.model_path: str | None = None
+        self.decision: tuple[int, float] | None = None
         if model is not None:
             self.runner = pipeline_runner(model, providers=self.config.providers,
                                           threads=self.config.threads,
                                           provider_options=self.config.provider_options)
             self.metadata, self.model_path = self.runner.metadata, str(self.runner.name)
+            self.decision = decision_point(self.metadata, self.config.decision)
         geo = self.config.geometry
         # rule 5 of the geometry mode (sequences): frames reach inference_stage in order
         self.persistence = (Persistence(geo.persist_k, geo.persist_n)
@@ -297,7 +299,8 @@ class Pipeline:
         """The inference stage of a prepared frame: the class map, in both modes.
 
         Model mode: the runner's logits, softmax, bilinear upsampling to the
-        source resolution, argmax. Geometry mode:
+        source resolution, argmax or the model's operating point
+        (``PipelineConfig.decision``). Geometry mode:
         :func:`edge.geometry.segment.segment_geometry` on the frame's
         disparity and DT, one-hot probabilities.
 
@@ -316,7 +319,7 @@ class Pipeline:
             timings["inference"] = _ms(t0)
             t1 = time.perf_counter()
             probs = to_source_resolution(softmax(logits[0], axis=0), *frame.shape)
-            classes = class_map(probs)
+            classes = class_map(probs, self.decision)
         else:
             classes = segment_geometry(frame.rgb, prepared.disparity, prepared.dt,
                                        self.config.geometry, intrinsics=frame.intrinsics,
@@ -393,6 +396,8 @@ class Pipeline:
             out["geometry"] = dataclasses.asdict(self.config.geometry)
         if self.metadata is not None:
             out["metadata"] = self.metadata.to_dict()
+            out["decision"] = "argmax" if self.decision is None else {
+                "class": self.class_names[self.decision[0]], "threshold": self.decision[1]}
         if self.rig is not None:
             out["rig"] = {"kind": self.rig.kind, "image_size": list(self.rig.image_size),
                           "baseline": self.rig.baseline, "roll": self.rig.roll}

@@ -15,6 +15,7 @@ from edge.errors import ConfigError
 from edge.geometry.disparity import DISPARITY_SOURCES
 from edge.geometry.segment import GeometryConfig
 from edge.geometry.stereo import StereoConfig
+from edge.metadata import parse_decision
 
 __all__ = [
     "DISPARITY_SOURCES",
@@ -74,6 +75,10 @@ class PipelineConfig:
             overlaps it with inference (:mod:`edge.pipeline.priority`); 0 =
             as inference.
         probabilities: keep the (K, H, W) class probabilities in results.
+        decision: how a model's pixels get their class
+            (:func:`edge.metadata.decision_point`): ``model`` (the model's
+            operating point, argmax without one), ``argmax``, or an anomaly
+            probability threshold (``--set decision=0.8``).
     """
 
     stereo: StereoConfig = dataclasses.field(default_factory=StereoConfig)
@@ -87,8 +92,10 @@ class PipelineConfig:
     geometry_threads: int | None = None
     geometry_nice: int = 0
     probabilities: bool = True
+    decision: str = "model"
 
     def __post_init__(self) -> None:
+        parse_decision(self.decision)
         if self.disparity not in DISPARITY_SOURCES:
             raise ConfigError(f"disparity={self.disparity!r} is not one of "
                               f"{', '.join(DISPARITY_SOURCES)}")

@@ -322,6 +322,9 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
                                init_checkpoint=init_checkpoint, progress=progress)
     loaded = load_data(cfg, model_metadata(model_cfg), frames, val_frames, ctx, device,
                        progress)
+    if cfg.operating_point and loaded.val is None:
+        raise ConfigError("operating_point=true chooses the anomaly threshold on validation "
+                          "labels; give --val-data DIR or --set val_fraction=0.1")
     net, optimizer, scheduler = _optimiser(model, cfg, ctx, device)
     weights = torch.tensor(cfg.class_weights, dtype=torch.float32, device=device) \
         if cfg.class_weights else None
@@ -353,6 +356,23 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
                        world_size=ctx.world_size, init=init, seconds=seconds, curve=curve)
 
 
+def _set_operating_point(model: torch.nn.Module, val_metrics: dict[str, Any]
+                         ) -> dict[str, Any] | None:
+    """Give the model's config the anomaly threshold of the best validation IoU
+    (``ModelConfig.anomaly_prob``; saved with the checkpoint). A threshold of 0 (every
+    pixel anomaly) or no anomaly in the validation labels keeps the previous one.
+
+    Returns:
+        ``{"iou": percent, "threshold": t}`` chosen, or None.
+    """
+    best = val_metrics.get("best_threshold", {}).get("anomaly")
+    if not best or best["threshold"] is None or not 0 < best["threshold"] < 1:
+        return None
+    net = getattr(model, "module", model)
+    net.config = dataclasses.replace(net.config, anomaly_prob=float(best["threshold"]))
+    return dict(best)
+
+
 def _epoch(run: _Run, epoch: int) -> None:
     """Epoch ``epoch`` (0-based): the steps, ExponentialLR, validation (every ``val_every``
     epochs and the last), the checkpoints and the log record (module docstring)."""
@@ -380,6 +400,8 @@ def _epoch(run: _Run, epoch: int) -> None:
                                device=run.device, ctx=ctx, dataset_name=run.val_name)
         record["val"] = {k: val_metrics[k] for k in ("miou", "mfscore", "map")}
         record["val"]["classes"] = val_metrics["classes"]
+        if cfg.operating_point:
+            record["operating_point"] = _set_operating_point(run.model, val_metrics)
     improved = bool(val_metrics) and val_metrics["miou"] is not None and \
         val_metrics["miou"] > run.best_miou
     if improved:

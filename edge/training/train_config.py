@@ -73,6 +73,11 @@ class TrainConfig:
             resume); 0 = the official initialisation.
         save_last: write ``last.pt`` after every epoch (False: only after the
             last one; ``best.pt`` is written whenever validation improves).
+        operating_point: at each validation, choose the anomaly probability
+            threshold that maximises the anomaly IoU on the validation labels
+            (:func:`edge.metrics.curves.max_iou`) and save it with the weights
+            (``ModelConfig.anomaly_prob``: edge-export, edge-eval and edge-run apply
+            it). Needs a validation set. Validation's own metrics stay argmax.
     """
 
     lr: float = 0.01
@@ -102,6 +107,7 @@ class TrainConfig:
     log_every: int = 0
     save_last: bool = True
     head_bias: float = 0.0
+    operating_point: bool = False
 
     def __post_init__(self) -> None:
         if self.lr <= 0:

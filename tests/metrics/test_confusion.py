@@ -103,3 +103,39 @@ def test_class_without_ground_truth_is_left_out_of_the_means():
     assert all(math.isnan(v) for v in r.classes["anomaly"].values())
     assert r.miou == pytest.approx(r.classes["drivable"]["iou"]) == pytest.approx(1.0)
     assert r.to_json(setup="A", dataset="x")["classes"]["anomaly"]["iou"] is None
+
+
+def test_an_operating_point_counts_the_threshold_decision_and_the_curve_finds_the_best():
+    """The confusion at ``(anomaly, t)`` against a numpy reference of the rule, and
+    ``best_threshold`` against a brute-force search over the bin edges."""
+    from edge.postprocess import softmax
+
+    rng = np.random.default_rng(7)
+    label = rng.integers(0, 3, (2, 40, 50))
+    label[:, :3] = 255
+    onehot = np.eye(3)[label.clip(0, 2)].transpose(0, 3, 1, 2)
+    logits = rng.normal(0, 1, (2, 3, 40, 50)) + 2.0 * onehot
+    probs = softmax(logits.astype(np.float32), axis=1)
+    m = SegmentationMetrics(["background", "drivable", "anomaly"], bins=100,
+                            operating_point=(2, 0.6))
+    m.update(probs, label)
+    ref = np.where(probs[:, 2] >= np.float32(0.6), 2, np.where(probs[:, 1] > probs[:, 0], 1, 0))
+    valid = label != 255
+    expected = np.zeros((3, 3), np.int64)
+    np.add.at(expected, (label[valid], ref[valid]), 1)
+    res = m.result()
+    np.testing.assert_array_equal(res.confusion, expected)
+    t_iou = {}
+    for k in range(100):
+        t = k / 100
+        pred = probs[:, 2] >= t
+        truth = label == 2
+        t_iou[t] = (pred & truth & valid).sum() / ((pred | truth) & valid).sum()
+    best_iou, best_t = res.best_threshold["anomaly"]
+    assert best_iou == pytest.approx(max(t_iou.values()), abs=1e-9)
+    assert t_iou[round(best_t, 2)] == pytest.approx(best_iou, abs=1e-9)
+    out = res.to_json(setup="E", dataset="d")
+    assert out["decision"] == {"class": "anomaly", "threshold": 0.6}
+    assert out["best_threshold"]["anomaly"]["iou"] == pytest.approx(100 * best_iou, abs=1e-3)
+    assert SegmentationMetrics(["b", "drivable", "anomaly"]).result().to_json(
+        setup="E", dataset="d")["decision"] == "argmax"

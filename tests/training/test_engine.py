@@ -125,3 +125,35 @@ def test_a_long_warmup_leaves_the_first_steps_almost_still(data, tmp_path):
         moved[warmup] = max(float((after[k] - init[k]).abs().max()) for k in init
                             if k.endswith("conv1.weight"))
     assert moved[0] > 1e-3 and moved[10_000_000] < 1e-6
+
+
+def test_operating_point_is_chosen_on_validation_and_saved_with_the_weights(data, tmp_path):
+    from edge.errors import ConfigError
+    from edge.training.engine import _set_operating_point
+
+    train_dir, val_dir = data
+    over = {**TINY_TRAIN_MODEL, "batch_size": 3, "cache_dir": str(tmp_path / "cache"),
+            "epochs": 2, "operating_point": True, "lr": 0.02}
+    run = train("E", train_dir, val_data=val_dir, out_dir=tmp_path / "run", overrides=over,
+                device="cpu", progress=False)
+    points = [r["operating_point"] for r in run.history]
+    last = read_checkpoint(run.last)
+    assert all(0 < p["threshold"] < 1 for p in points)      # seeded: both epochs choose
+    assert last["config"]["anomaly_prob"] == points[-1]["threshold"]
+    assert last["metadata"]["anomaly_prob"] == points[-1]["threshold"]
+    # edge-eval of the checkpoint on the validation set decides at its point, with its IoU
+    evaluated = evaluate(run.last, val_dir, config=EvalConfig(batch=1)).metrics
+    assert evaluated["decision"] == {"class": "anomaly", "threshold": points[-1]["threshold"]}
+    assert evaluated["classes"]["anomaly"]["iou"] == pytest.approx(points[-1]["iou"], abs=0.01)
+    with pytest.raises(ConfigError, match="operating_point=true chooses"):
+        train("E", train_dir, out_dir=tmp_path / "none", overrides=over, device="cpu",
+              progress=False)
+
+    # the rule itself: the best threshold in (0, 1) is taken, 0 (all anomaly) is not
+    model = build_model("E", **TINY_TRAIN_MODEL)
+    assert _set_operating_point(model, {"best_threshold": {"anomaly": {
+        "iou": 40.0, "threshold": 0.62}}}) == {"iou": 40.0, "threshold": 0.62}
+    assert model.config.anomaly_prob == 0.62
+    assert _set_operating_point(model, {"best_threshold": {"anomaly": {
+        "iou": 5.0, "threshold": 0.0}}}) is None
+    assert model.config.anomaly_prob == 0.62
