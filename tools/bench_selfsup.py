@@ -12,7 +12,16 @@ ground-truth labels of the same frames (same inputs, epochs and steps). Scored
 on held-out drives: the geometry mode itself (every pixel), its labels
 (labelled pixels only, and their share) and both models (every pixel, their
 inputs from SGBM as well); IoU and the anomaly precision (a model that paints
-what its labels never show as anomaly has a low one).
+what its labels never show as anomaly has a low one). Each model chooses its
+operating point (``edge-train --set operating_point=true``) on ``--val-drives``
+more drives, the label model on their geometry labels only, and is scored at it
+and at argmax.
+
+With the operating point (2026-12-24, an AVX2-only EPYC, the defaults, 22 min): the
+label model at p >= 0.863 scores 0.532 on every pixel, precision 0.791 (argmax 0.481,
+0.575), and 0.662 on the labels' pixels (argmax 0.661) against the labels' 0.736; the
+ground-truth model at p >= 0.720 0.676 (argmax 0.651). The threshold trades the label
+model's fat blobs for precision; it does not make it beat its labels.
 
 Defaults: 1536 training frames in 64 drives of 24, 6 epochs. The lever was the
 number of drives (2026-12-21, model on geometry labels / on ground truth, anomaly IoU
@@ -103,7 +112,7 @@ reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
 --images ../shared/data/gmrp --save-masks`` with older code).
 
-    python tools/bench_selfsup.py                # 16 min on 2 cores, ~4 GB in the temp dir
+    python tools/bench_selfsup.py                # 22 min on 2 cores, ~4 GB in the temp dir
     python tools/bench_selfsup.py --train-frames 192 --drives 8 --epochs 24  # 8 min, weaker
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
     python tools/bench_selfsup.py --device cuda --train-frames 6144 --drives 256  # a GPU
