@@ -205,8 +205,8 @@ def parse_decision(decision: Any) -> str | float:
 
 
 def decision_point(meta: ModelMetadata, decision: Any = "model") -> tuple[int, float] | None:
-    """The operating point a consumer applies (``edge-eval --set decision=``, ``edge-run
-    --decision``): ``model`` (the model's own, argmax without one), ``argmax``, or an
+    """The operating point a consumer applies (``edge-eval`` and ``edge-run --set
+    decision=``): ``model`` (the model's own, argmax without one), ``argmax``, or an
     anomaly probability threshold in (0, 1) (:func:`parse_decision`).
 
     Returns:

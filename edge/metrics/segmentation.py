@@ -1,7 +1,9 @@
-"""The benchmark's segmentation metrics over a set (BRIEF §6 and §9; numpy only).
+"""The benchmark's segmentation metrics over a set (BRIEF §6 and §9; numpy, and
+OpenCV's :mod:`edge.postprocess` only for a model's operating point).
 
 :class:`SegmentationMetrics` accumulates, frame by frame, a confusion
-matrix of the argmax prediction and, for each benchmark class (drivable
+matrix of the argmax prediction (or of a model's operating point, an anomaly
+probability threshold) and, for each benchmark class (drivable
 area, road anomaly), a :class:`~edge.metrics.curves.ScoreHistogram` of its
 softmax probability. :meth:`SegmentationMetrics.result` turns them into per
 class precision, recall, F-score, IoU and AP, and the means mFsc, mIoU and
