@@ -88,6 +88,14 @@ class ModelMetadata:
         return len(self.class_names)
 
     @property
+    def anomaly_index(self) -> int | None:
+        """The output channel of the road anomaly class (by name, else GMRP's id 2:
+        :func:`edge.metrics.segmentation.benchmark_class_indices`), or None."""
+        from edge.metrics.segmentation import benchmark_class_indices
+
+        return benchmark_class_indices(self.class_names).get("anomaly")
+
+    @property
     def operating_point(self) -> tuple[int, float] | None:
         """``(anomaly class index, probability threshold)`` of the optional key
         ``anomaly_prob`` (:attr:`edge.model_config.ModelConfig.anomaly_prob`), for
@@ -95,7 +103,7 @@ class ModelMetadata:
 
         Raises:
             InputError: the key is not a probability in (0, 1), or the model has no
-                ``anomaly`` class.
+                anomaly class.
         """
         value = self.extra.get("anomaly_prob")
         if value is None:
@@ -103,10 +111,10 @@ class ModelMetadata:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
             raise InputError(f"the model's metadata anomaly_prob={value!r} is not a "
                              f"probability in (0, 1); re-export the model with edge-export")
-        if "anomaly" not in self.class_names:
-            raise InputError(f"the model's metadata has anomaly_prob but no 'anomaly' class "
+        if self.anomaly_index is None:
+            raise InputError(f"the model's metadata has anomaly_prob but no anomaly class "
                              f"({', '.join(self.class_names)}); re-export it with edge-export")
-        return self.class_names.index("anomaly"), float(value)
+        return self.anomaly_index, float(value)
 
     # ------------------------------------------------------------------ native dicts
     def to_dict(self) -> dict[str, Any]:
@@ -223,10 +231,10 @@ def decision_point(meta: ModelMetadata, decision: Any = "model") -> tuple[int, f
         return meta.operating_point
     if choice == "argmax":
         return None
-    if "anomaly" not in meta.class_names:
-        raise ConfigError(f"decision: {decision!r} needs an 'anomaly' class; the model has "
+    if meta.anomaly_index is None:
+        raise ConfigError(f"decision: {decision!r} needs an anomaly class; the model has "
                           f"{', '.join(meta.class_names)}")
-    return meta.class_names.index("anomaly"), float(choice)
+    return meta.anomaly_index, float(choice)
 
 
 def model_feed(rgb: Any, second: Any) -> dict[str, Any]:

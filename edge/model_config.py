@@ -72,7 +72,7 @@ class ModelConfig:
         second_mean, second_std: second-modality normalisation per channel;
             empty means the modality's default (``kernels.MODALITY_DEFAULT_NORM``).
         anomaly_prob: the trained model's operating point: a pixel is a road
-            anomaly where the softmax probability of the ``anomaly`` class is
+            anomaly where the softmax probability of the anomaly class is
             ``>=`` this, elsewhere the most probable of the other classes
             (:func:`edge.postprocess.class_map`); None = plain argmax. Set by
             ``edge-train --set operating_point=true`` from the validation labels,
@@ -209,8 +209,10 @@ def _validate_model(cfg: ModelConfig) -> None:
         if not 0 < cfg.anomaly_prob < 1:
             raise ConfigError(f"anomaly_prob: the anomaly probability threshold must be in "
                               f"(0, 1), e.g. 0.8, or null for argmax; got {cfg.anomaly_prob}")
-        if "anomaly" not in cfg.class_names:
-            raise ConfigError(f"anomaly_prob: the model has no 'anomaly' class "
+        from edge.metrics.segmentation import benchmark_class_indices
+
+        if "anomaly" not in benchmark_class_indices(cfg.class_names):
+            raise ConfigError(f"anomaly_prob: the model has no anomaly class "
                               f"({', '.join(cfg.class_names)}); leave it null")
 
 

@@ -65,7 +65,7 @@ def test_the_operating_point_travels_from_the_config_through_onnx_props():
             decision_point(back, bad)
     with pytest.raises(ConfigError, match="anomaly_prob: the anomaly probability threshold"):
         load_model_config("E", {"anomaly_prob": 1.0})
-    with pytest.raises(ConfigError, match="no 'anomaly' class"):
+    with pytest.raises(ConfigError, match="no anomaly class"):
         load_model_config("E", {"anomaly_prob": 0.5, "num_classes": 2,
                                 "class_names": ["background", "road"]})
     with pytest.raises(InputError, match="anomaly_prob=2 is not a probability"):
