@@ -21,7 +21,11 @@ With the operating point (2026-12-24, an AVX2-only EPYC, the defaults, 22 min): 
 label model at p >= 0.863 scores 0.532 on every pixel, precision 0.791 (argmax 0.481,
 0.575), and 0.662 on the labels' pixels (argmax 0.661) against the labels' 0.736; the
 ground-truth model at p >= 0.720 0.676 (argmax 0.651). The threshold trades the label
-model's fat blobs for precision; it does not make it beat its labels.
+model's fat blobs for precision; it does not make it beat its labels. The budget of the
+closest model (256 x 320, the flip average, t = 0.4; 0.721 on the labels' pixels): it
+clears 4.1 k of the labels' 4.7 k false anomaly pixels and recovers ~3 k of their misses,
+but adds 4.7 k false pixels of its own (3.3 k within 5 px of a true anomaly) and misses
+3.85 k the labels mark: it loses through its soft outlines, not through its labels.
 
 Defaults: 1536 training frames in 64 drives of 24, 6 epochs. The lever was the
 number of drives (2026-12-21, model on geometry labels / on ground truth, anomaly IoU
