@@ -182,7 +182,7 @@ class ModelMetadata:
 
         mean, std = resolved_second_norm(cfg)
         extra = dict(extra or {})
-        if getattr(cfg, "anomaly_prob", None) is not None:
+        if cfg.anomaly_prob is not None:
             extra["anomaly_prob"] = float(cfg.anomaly_prob)
         return cls(
             setup=cfg.setup, depth=cfg.depth, second_modality=cfg.second_modality,
