@@ -216,15 +216,17 @@ def _with_truth(inputs: Path, truth: Path, out: Path, *, keep_ignore: bool = Fal
 
 
 def _train(data: list[Path], out: Path, args: argparse.Namespace,
-           val: list[Path] | None = None) -> Path:
+           val: list[Path] | None = None, weak_weight: float = 0.0) -> Path:
     """The network trained on ``data``; with ``val`` (label folders, no ground truth for
-    the geometry-label model) its operating point is chosen there (``operating_point``)."""
+    the geometry-label model) its operating point is chosen there (``operating_point``);
+    ``weak_weight`` > 0 also learns the folders' weak labels (``weak/``)."""
     from edge.training.engine import train
 
     overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": args.epochs,
                  "input_height": args.input[0], "input_width": args.input[1],
                  "val_fraction": 0.0, "cache_dir": str(out.parent / "cache"),
-                 "operating_point": bool(val), **parse_set_args(args.overrides)}
+                 "operating_point": bool(val), "weak_weight": weak_weight,
+                 **parse_set_args(args.overrides)}
     result = train(SMOKE_RECIPE.setup, data, val_data=val or None, out_dir=out,
                    overrides=overrides, device=args.device, progress=False)
     return result.last
@@ -298,15 +300,22 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
     t0 = time.perf_counter()
     b = _train(train_gt, work / "run_gt", args, val_gt)
     t_b = time.perf_counter() - t0
+    label_models = [("model trained on geometry labels", a, t_a)]
+    if args.weak_weight > 0:
+        t0 = time.perf_counter()
+        weak = _train(train_geo, work / "run_weak", args, val_geo, args.weak_weight)
+        label_models.append((f"model trained on geometry and weak labels (weak_weight "
+                             f"{args.weak_weight:g})", weak, time.perf_counter() - t0))
     decisions = ("model", "argmax") if val_drives else ("model",)
-    for decision in decisions:
-        how = _point(a) if decision == "model" else "argmax"
-        rows.append((f"model trained on geometry labels ({how})",
-                     *_model_scores(a, test_eval, args.device, decision),
-                     f"no ground truth; {t_a:.0f} s"))
-        rows.append(("the same model, the labels' labelled pixels",
-                     *_model_scores(a, test_labelled, args.device, decision),
-                     "the pixels of the labels' row"))
+    for name, ckpt, seconds in label_models:
+        for decision in decisions:
+            how = _point(ckpt) if decision == "model" else "argmax"
+            rows.append((f"{name} ({how})", *_model_scores(ckpt, test_eval, args.device,
+                                                           decision),
+                         f"no ground truth; {seconds:.0f} s"))
+            rows.append(("the same model, the labels' labelled pixels",
+                         *_model_scores(ckpt, test_labelled, args.device, decision),
+                         "the pixels of the labels' row"))
     for decision in decisions:
         how = _point(b) if decision == "model" else "argmax"
         rows.append((f"model trained on ground truth ({how})",
@@ -375,6 +384,9 @@ def main() -> None:
                    help="edge-label --margin of the geometry labels, sigmas")
     p.add_argument("--border", type=int, default=LabelConfig.border,
                    help="edge-label --border of the geometry labels, pixels")
+    p.add_argument("--weak-weight", type=float, default=0.2,
+                   help="also train the label model with edge-label's weak labels at this "
+                        "weight (edge-train --set weak_weight=); 0: not")
     p.add_argument("--threads", type=int, default=2, help="torch threads (1 on a loaded machine)")
     p.add_argument("--device", default="cpu",
                    help="torch device of training and evaluation (cpu, cuda: a budget of "
@@ -405,7 +417,8 @@ def main() -> None:
               f"in {args.drives} drives, {args.val_drives} validation drives, "
               f"{args.test_frames} held-out in {args.test_drives}, "
               f"320x240, network {args.input[1]}x{args.input[0]}, {args.epochs} epochs, "
-              f"seed {args.seed}, labels --margin {args.margin:g} --border {args.border}"
+              f"seed {args.seed}, labels --margin {args.margin:g} --border {args.border}, "
+              f"weak_weight {args.weak_weight:g}"
               f"{', --set ' + ' '.join(args.overrides) if args.overrides else ''})\n")
         rows = synthetic(args, work)
         print("| labels / model | drivable IoU | anomaly IoU | anomaly precision | note |\n"

@@ -2,7 +2,8 @@
 
 Runs the geometry pipeline (no weights) over SRC and writes a labelled dataset that
 edge-train reads: 255 = ignore where the geometry is unsure (holes, beyond the sure
-range, near a threshold), a confidence image per frame and a summary.
+range, near a threshold), a confidence image per frame, weak labels (the geometry's class
+where the labels abstain) and a summary.
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ or a side-by-side stereo video (with --rig).
 
 writes under --out: rgb/, depth_u16/ (mm; stereo: the matched disparity as depth), right/
 (stereo), label/ (0 background, 1 drivable, 2 anomaly, 255 ignore), confidence/ (255 sure,
-0 no claim), camera.json (intrinsics, sensor, crop), label.yaml (settings), summary.json
-(fractions labelled and ignored). Frames keep the size of the image as read: a reader's
-side crop is 255 in the labels. Exit codes: 0 done, 2 bad arguments or inputs.
+0 no claim), weak/ (the geometry's class where label/ is 255, for edge-train --set
+weak_weight=0.2; 255 on holes and near anomalies), camera.json (intrinsics, sensor, crop),
+label.yaml (settings), summary.json (fractions labelled, ignored, weak). Frames keep the
+size of the image as read: a reader's side crop is 255 in the labels. Exit codes: 0 done,
+2 bad arguments or inputs.
 
 examples:
   edge-label runs/drive --out data/drive-labels                  # a recording

@@ -116,6 +116,8 @@ class Frame:
         truth: exact ground truth (synthetic frames only), or None.
         crop: where the frame lies in the image as read (a reader's side
             crop; the intrinsics are the cropped ones), or None (not cropped).
+        weak: (H, W) uint8 weak labels 0/1/2, 255 = none (``edge-label``'s
+            ``weak/``: the geometry's class where ``label`` abstains), or None.
     """
 
     name: str
@@ -128,6 +130,7 @@ class Frame:
     timestamp: float | None = None
     truth: FrameTruth | None = None
     crop: Crop | None = None
+    weak: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         rgb = self.rgb
@@ -139,7 +142,8 @@ class Frame:
             )
         hw = rgb.shape[:2]
         checks = (("right", np.uint8, 3), ("depth", np.float32, 2),
-                  ("disparity", np.float32, 2), ("label", np.uint8, 2))
+                  ("disparity", np.float32, 2), ("label", np.uint8, 2),
+                  ("weak", np.uint8, 2))
         for field, dtype, ndim in checks:
             arr = getattr(self, field)
             if arr is None:

@@ -11,6 +11,9 @@ Layout under the root (same stems in every folder):
 - ``label/<name>.png``: 0 background, 1 drivable area, 2 road anomaly,
   255 ignore (``edge-label``);
 - ``confidence/<name>.png``: 8-bit, 255 = sure, 0 = no claim (``edge-label``);
+- ``weak/<name>.png``: the geometry's class 0/1/2 where ``label/`` is 255 but
+  the geometry still has one (beyond the sure range, near a threshold), 255
+  elsewhere (``edge-label``; learnt at ``edge-train --set weak_weight=``);
 - ``camera.json``: ``{"format": "dfm-edge-recording", "intrinsics": {fx, fy,
   cx, cy, baseline}, "sensor": "stereo" | "rgbd", "crop": [y0, y1, x0, x1] or
   null}``: the intrinsics of the frames as written and the crop a reader
@@ -49,7 +52,8 @@ def depth_millimetres(depth: np.ndarray) -> np.ndarray:
 def write_sample(root: str | os.PathLike[str], name: str, rgb: np.ndarray, *,
                  depth: np.ndarray | None = None, right: np.ndarray | None = None,
                  label: np.ndarray | None = None,
-                 confidence: np.ndarray | None = None) -> int:
+                 confidence: np.ndarray | None = None,
+                 weak: np.ndarray | None = None) -> int:
     """Write one frame's files; returns the bytes written.
 
     Args:
@@ -60,6 +64,7 @@ def write_sample(root: str | os.PathLike[str], name: str, rgb: np.ndarray, *,
         right: (H, W, 3) uint8 RGB right image, or None.
         label: (H, W) uint8 0/1/2/255, or None.
         confidence: (H, W) uint8, or None.
+        weak: (H, W) uint8 0/1/2/255 weak labels, or None.
 
     Raises:
         OSError: a file cannot be written (nothing partial is left).
@@ -71,7 +76,8 @@ def write_sample(root: str | os.PathLike[str], name: str, rgb: np.ndarray, *,
     if right is not None:
         images.append(("right", cv2.cvtColor(right, cv2.COLOR_RGB2BGR)))
     images += [(sub, np.ascontiguousarray(img, np.uint8))
-               for sub, img in (("label", label), ("confidence", confidence)) if img is not None]
+               for sub, img in (("label", label), ("confidence", confidence), ("weak", weak))
+               if img is not None]
     total = 0
     for sub, img in images:
         total += write_image_atomic(base / sub / f"{name}.png", img)

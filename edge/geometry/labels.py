@@ -32,6 +32,18 @@ a pixel's departure from the road and the threshold that decided its class
 ``m = z - mask_sigma`` where it departs from the road, 0.5 where only the
 colour split or the region made it background; 0 where ignored.
 
+The **weak labels** (:func:`weak_labels`, ``edge-label``'s ``weak/``) give the
+geometry's class back on the pixels the labels ignore for being unsure (beyond
+the sure range, near a threshold, beside the drivable boundary): a training
+with ``weak_weight`` > 0 learns them at that low weight, so the network is told
+something about the far road and the road around each anomaly instead of
+nothing (without it, it painted them as anomaly: the precision of
+``tools/bench_selfsup.py``'s label model). They stay 255 where nothing was
+measured (holes), where the labels speak, and within ``colour_band`` pixels of an
+anomaly, where the geometry cannot place the outline (the band of
+:mod:`edge.geometry.colour`: half a matching window); there a weak "drivable"
+would teach thinner anomalies than the objects.
+
 Tested by ``tests/geometry/test_labels.py``.
 """
 
@@ -43,7 +55,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-__all__ = ["IGNORE", "LabelConfig", "geometry_labels"]
+__all__ = ["IGNORE", "LabelConfig", "geometry_labels", "weak_labels"]
 
 #: The ignore value of label images (BRIEF §9's void).
 IGNORE = 255
@@ -123,3 +135,26 @@ def geometry_labels(result: Any, geometry_config: Any, config: LabelConfig | Non
     label = np.where(ignore, IGNORE, classes).astype(np.uint8)
     confidence = np.where(ignore, 0, np.rint(255.0 * conf)).astype(np.uint8)
     return label, confidence
+
+
+def weak_labels(result: Any, label: np.ndarray, band: int) -> np.ndarray:
+    """The geometry's class where the labels abstain, for a low-weight loss.
+
+    Args:
+        result: the frame's :class:`edge.geometry.segment.GeometryResult`.
+        label: (H, W) uint8 labels of :func:`geometry_labels` for it.
+        band: pixels around each geometry anomaly left out (``colour_band``).
+
+    Returns:
+        (H, W) uint8: the geometry mode's class 0/1/2 where ``label`` is
+        :data:`IGNORE` and the depth is valid, except within ``band`` pixels
+        of an anomaly; :data:`IGNORE` elsewhere (all of it without a road model).
+    """
+    geo = result.geometry
+    if geo is None:
+        return np.full(label.shape, IGNORE, np.uint8)
+    keep = (label == IGNORE) & (geo.depth > 0)
+    if band > 0:
+        anomaly = (result.classes == 2).view(np.uint8)
+        keep &= cv2.dilate(anomaly, np.ones((2 * band + 1,) * 2, np.uint8)) == 0
+    return np.where(keep, result.classes, IGNORE).astype(np.uint8)

@@ -6,11 +6,13 @@ runs the geometry stage and the geometry mode on every frame and writes the
 recorded-dataset layout (:mod:`edge.data.recording`): ``rgb/``,
 ``depth_u16/`` (and ``right/`` for stereo), ``label/`` with 255 = ignore
 where the geometry is unsure (:mod:`edge.geometry.labels`),
-``confidence/``, ``camera.json``, ``label.yaml`` (the resolved settings)
+``confidence/``, ``weak/`` (the geometry's class where the labels
+abstain, for ``edge-train --set weak_weight=``: :func:`edge.geometry.labels.weak_labels`),
+``camera.json``, ``label.yaml`` (the resolved settings)
 and ``summary.json`` (fractions labelled, ignored, per class).
 
 Frames and labels are written at the size of the image as read: a reader's
-side crop (GMRP) is filled with 255 in the labels, 0 in the images and the
+side crop (GMRP) is filled with 255 in the labels (and weak labels), 0 in the images and the
 depth (:func:`edge.postprocess.full_frame`), and ``camera.json`` names the
 crop, so the folder reads back as the source did. The
 drivable-area / anomaly persistence over frames is not applied (each frame
@@ -31,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from edge.errors import InputError
-from edge.geometry.labels import IGNORE, LabelConfig, geometry_labels
+from edge.geometry.labels import IGNORE, LabelConfig, geometry_labels, weak_labels
 from edge.geometry.segment import noise_sensor, segment_geometry
 from edge.pipeline.pipeline_config import PipelineConfig
 from edge.pipeline.sources.factory import SourceSpec, make_source
@@ -55,7 +57,7 @@ def _uncropped(frame: Any) -> tuple[Any, tuple[int, int, int, int] | None]:
 
 
 def _write_frame(out: Path, frame: Any, disparity: np.ndarray, sensor: str,
-                 label: np.ndarray, confidence: np.ndarray) -> np.ndarray:
+                 label: np.ndarray, confidence: np.ndarray, weak: np.ndarray) -> np.ndarray:
     """Write the frame's files at the size of the image as read; returns the label written."""
     from edge.data.recording import write_sample
     from edge.postprocess import MASK_FILL, full_frame
@@ -70,7 +72,8 @@ def _write_frame(out: Path, frame: Any, disparity: np.ndarray, sensor: str,
     write_sample(out, frame.name, full_frame(frame.rgb, crop, 0),
                  depth=full_frame(depth, crop, 0),
                  right=full_frame(right, crop, 0) if right is not None else None,
-                 label=full, confidence=full_frame(confidence, crop, 0))
+                 label=full, confidence=full_frame(confidence, crop, 0),
+                 weak=full_frame(weak, crop, MASK_FILL["labels"]))
     return full
 
 
@@ -91,7 +94,8 @@ def label_source(spec: SourceSpec, out_dir: str | os.PathLike[str], *,
 
     Returns:
         The summary written to ``summary.json``: frames, pixel fractions
-        (``labelled``, ``ignored``, per class of the labelled ones), degraded
+        (``labelled``, ``ignored``, ``weak``: of the ignored ones, those with a
+        weak label; per class of the labelled ones), degraded
         frames, the crop.
 
     Raises:
@@ -123,6 +127,7 @@ def label_source(spec: SourceSpec, out_dir: str | os.PathLike[str], *,
     summary.update({
         "labelled": kept / total if total else 0.0,
         "ignored": int(counts[IGNORE]) / total if total else 0.0,
+        "weak": summary["weak"] / total if total else 0.0,
         "classes": {name: (int(counts[k]) / kept if kept else 0.0)
                     for k, name in ((0, "background"), (1, "drivable"), (2, "anomaly"))},
         "ignore_value": IGNORE, "out": str(out),
@@ -142,7 +147,7 @@ def _label_frames(source: Any, pipe: Any, cfg: PipelineConfig, lcfg: LabelConfig
     """Label and write every frame: (label value counts, summary, camera.json arguments)."""
     counts = np.zeros(256, np.int64)
     summary: dict[str, Any] = {"source": source.description, "frames": 0, "degraded": 0,
-                               "crop": None}
+                               "crop": None, "weak": 0}
     recorded = getattr(source, "sensor", None)        # a recording's camera.json
     bar = None
     if progress:
@@ -156,8 +161,10 @@ def _label_frames(source: Any, pipe: Any, cfg: PipelineConfig, lcfg: LabelConfig
         result = segment_geometry(frame.rgb, prepared.disparity, prepared.dt, cfg.geometry,
                                   intrinsics=frame.intrinsics, sensor=sensor)
         label, confidence = geometry_labels(result, cfg.geometry, lcfg)
-        written = _write_frame(out, frame, prepared.disparity, sensor, label, confidence)
+        weak = weak_labels(result, label, cfg.geometry.colour_band)
+        written = _write_frame(out, frame, prepared.disparity, sensor, label, confidence, weak)
         counts += np.bincount(written.ravel(), minlength=256)
+        summary["weak"] += int((weak != IGNORE).sum())
         summary["frames"] += 1
         summary["degraded"] += int(not prepared.dt.ok)
         if camera is None:

@@ -26,6 +26,12 @@ B``) train as one :class:`ConcatSamples` of one :class:`SegmentationDataset`
 per folder: each folder keeps its own cache key, so a run on drives A and B
 reuses the inputs a run on A alone computed, and each folder draws its own
 augmentation stream.
+
+With ``weak`` (``TrainConfig.weak_weight`` > 0) a training sample's target also
+carries the frame's weak labels (``edge-label``'s ``weak/``, :attr:`Frame.weak`)
+where its label is 255: class ``k`` there becomes ``WEAK + k``, which the loss
+(:func:`edge.training.epoch.segmentation_loss`) learns at the weak weight.
+Validation samples never do: their metrics see 0..K-1 and 255 only.
 """
 
 from __future__ import annotations
@@ -45,11 +51,12 @@ from edge.data.frame import Frame
 from edge.errors import InputError
 from edge.io import atomic_path, write_json_atomic
 from edge.metadata import ModelMetadata
-from edge.preprocess import frame_inputs
+from edge.preprocess import frame_inputs, resize_label
 from kernels.cache import content_key
 
 __all__ = [
     "CACHE_VERSION",
+    "WEAK",
     "Augment",
     "ConcatSamples",
     "SegmentationDataset",
@@ -59,6 +66,9 @@ __all__ = [
 #: Bumped whenever the cached arrays' meaning or values change (2: T-Disp computed in
 #: float32 arithmetic, ``kernels/transform/cpu._apply``; values within 4e-6 px of 1's).
 CACHE_VERSION = 2
+
+#: Training targets ``WEAK + k`` are weak labels of class ``k`` (learnt at ``weak_weight``).
+WEAK = 128
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,7 +123,7 @@ def _folder_stamp(root: Path) -> list[tuple[str, int]]:
 
 
 def dataset_key(frames: Any, meta: ModelMetadata, *, options: Any, roll: float | None,
-                height: int, width: int) -> tuple[str, dict[str, Any]]:
+                height: int, width: int, weak: bool = False) -> tuple[str, dict[str, Any]]:
     """The cache key of a dataset's network inputs, and the description it hashes
     (:func:`kernels.cache.content_key`).
 
@@ -125,6 +135,7 @@ def dataset_key(frames: Any, meta: ModelMetadata, *, options: Any, roll: float |
         options: the ``kernels.DTOptions`` in use.
         roll: fixed-rig roll, radians, or None.
         height, width: network input size, pixels.
+        weak: the targets carry the weak labels (a key of its own).
     """
     root = Path(getattr(frames, "root", ".")).resolve()
     reader = {k: getattr(frames, k) for k in ("crop", "focal", "baseline", "max_depth_mm",
@@ -145,6 +156,8 @@ def dataset_key(frames: Any, meta: ModelMetadata, *, options: Any, roll: float |
         "rgb_norm": [list(meta.rgb_mean), list(meta.rgb_std)],
         "second_norm": [list(meta.second_mean), list(meta.second_std)],
     }
+    if weak:
+        desc["weak"] = WEAK
     return content_key(desc), desc
 
 
@@ -162,16 +175,19 @@ class SegmentationDataset(Dataset):
         seed: seeds the augmentation (with the epoch, index and stream).
         stream: the folder's place among several training folders, so frame
             ``i`` of two folders draws different crops and flips.
+        weak: the targets carry the frames' weak labels (``WEAK + k`` where the
+            label is 255); every frame needs them.
 
     ``dataset[i]`` is ``(rgb, second, label)``: (3, h, w) and (c, h, w)
     float32 tensors, normalised, and an (h, w) int64 tensor of class ids
-    (255 = void).
+    (255 = void; ``WEAK + k`` with ``weak``).
     """
 
     def __init__(self, frames: Sequence[Frame], meta: ModelMetadata, *,
                  indices: Sequence[int] | None = None, options: Any = None,
                  roll: float | None = None, cache_dir: str | os.PathLike[str] | None = None,
-                 augment: Augment | None = None, seed: int = 0, stream: int = 0) -> None:
+                 augment: Augment | None = None, seed: int = 0, stream: int = 0,
+                 weak: bool = False) -> None:
         from edge._kernels import kernels
 
         self.frames = frames
@@ -184,10 +200,11 @@ class SegmentationDataset(Dataset):
         self.seed = int(seed)
         self.stream = int(stream)
         self.epoch = 0
+        self.weak = bool(weak)
         self.cache_dir: Path | None = None
         if cache_dir is not None:
             key, desc = dataset_key(frames, meta, options=self.options, roll=roll,
-                                    height=self.height, width=self.width)
+                                    height=self.height, width=self.width, weak=self.weak)
             self.cache_dir = Path(cache_dir) / key
             self.cache_dir.mkdir(parents=True, exist_ok=True)
             if not (self.cache_dir / "key.json").exists():
@@ -206,7 +223,7 @@ class SegmentationDataset(Dataset):
 
     def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The un-augmented arrays of dataset frame ``i`` (an index into ``frames``):
-        rgb (3, h, w), second (c, h, w) float32 and label (h, w) uint8."""
+        rgb (3, h, w), second (c, h, w) float32 and label (h, w) uint8 (the target)."""
         path = self.cache_dir / f"{self._names(i)}.npz" if self.cache_dir else None
         if path is not None and path.exists():
             try:
@@ -222,6 +239,8 @@ class SegmentationDataset(Dataset):
                               roll=self.roll, options=self.options)
         rgb, second = bundle.feed["rgb"][0], bundle.feed["second"][0]
         label = np.ascontiguousarray(bundle.label, dtype=np.uint8)
+        if self.weak:
+            label = _with_weak(frame, label)
         if path is not None:
             with atomic_path(path) as tmp:
                 with open(tmp, "wb") as fh:
@@ -237,6 +256,17 @@ class SegmentationDataset(Dataset):
         return (torch.from_numpy(np.ascontiguousarray(rgb, dtype=np.float32)),
                 torch.from_numpy(np.ascontiguousarray(second, dtype=np.float32)),
                 torch.from_numpy(label.astype(np.int64)))
+
+
+def _with_weak(frame: Frame, label: np.ndarray) -> np.ndarray:
+    """(h, w) uint8 target: the label, and ``WEAK + k`` where it is 255 and the frame's
+    weak label (resized to the label's size, nearest) is class ``k``."""
+    if frame.weak is None:
+        raise InputError(f"frame {frame.name!r} has no weak label (weak/); weak_weight > 0 "
+                         f"needs the weak/ folder edge-label writes: label the data again, "
+                         f"or set weak_weight=0")
+    weak = resize_label(frame.weak, *label.shape)
+    return np.where((label == 255) & (weak != 255), WEAK + weak, label).astype(np.uint8)
 
 
 class ConcatSamples(ConcatDataset):

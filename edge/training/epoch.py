@@ -1,8 +1,9 @@
 """One training epoch: the optimiser, the learning-rate warm-up and the optimiser steps.
 
-A step is the cross-entropy (void 255 ignored, optional class weights) of
-a batch, backward, and one SGD (or AdamW) step at the scheduled rate, scaled
-during the warm-up (:func:`warmup`). Under DDP the gradients are averaged by
+A step is the cross-entropy (void 255 ignored, optional class weights; weak
+labels at ``weak_weight``: :func:`segmentation_loss`) of a batch, backward,
+and one SGD (or AdamW) step at the scheduled rate, scaled during the warm-up
+(:func:`warmup`). Under DDP the gradients are averaged by
 ``DistributedDataParallel`` and the logged loss is the mean over processes.
 Tested by ``tests/training/test_epoch.py`` and ``tests/training/test_engine.py``.
 """
@@ -20,10 +21,11 @@ import torch.nn.functional as F
 from torch import nn
 
 from edge.errors import ConfigError
+from edge.training.dataset import WEAK
 from edge.training.distributed import DistContext
 from edge.training.train_config import TrainConfig
 
-__all__ = ["freeze_bn", "make_optimizer", "train_steps", "warmup"]
+__all__ = ["freeze_bn", "make_optimizer", "segmentation_loss", "train_steps", "warmup"]
 
 
 def freeze_bn(model: nn.Module) -> None:
@@ -40,6 +42,36 @@ def make_optimizer(params: Any, cfg: TrainConfig) -> torch.optim.Optimizer:
                                  weight_decay=cfg.weight_decay)
     return torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum,
                            weight_decay=cfg.weight_decay)
+
+
+def segmentation_loss(logits: torch.Tensor, target: torch.Tensor,
+                      weights: torch.Tensor | None = None, weak_weight: float = 0.0
+                      ) -> torch.Tensor:
+    """The weighted mean cross-entropy of a batch.
+
+    Args:
+        logits: (N, K, h, w) float scores.
+        target: (N, h, w) int64: class ids, 255 void (no loss), ``WEAK + k`` a
+            weak label of class ``k`` (:data:`edge.training.dataset.WEAK`).
+        weights: (K,) class weights, or None (uniform).
+        weak_weight: the loss weight of a weak label relative to a label.
+
+    Returns:
+        The scalar ``sum(w_i ce_i) / sum(w_i)``, ``w_i`` the class weight of
+        pixel ``i``'s class times ``weak_weight`` for weak labels, 0 for void:
+        with no weak labels, ``F.cross_entropy(..., weight, ignore_index=255)``.
+    """
+    weak = (target >= WEAK) & (target != 255)
+    if weak_weight <= 0 or not bool(weak.any()):
+        return F.cross_entropy(logits, torch.where(weak, 255, target), weight=weights,
+                               ignore_index=255)
+    classes = torch.where(weak, target - WEAK, target)
+    valid = classes != 255
+    classes = torch.where(valid, classes, 0)
+    ce = F.cross_entropy(logits, classes, reduction="none")
+    w = weights[classes] if weights is not None else torch.ones_like(ce)
+    w = w * valid * torch.where(weak, ce.new_tensor(weak_weight), ce.new_tensor(1.0))
+    return (ce * w).sum() / w.sum().clamp_min(1e-12)
 
 
 @contextlib.contextmanager
@@ -103,7 +135,7 @@ def train_steps(net: nn.Module, loader: Any, optimizer: torch.optim.Optimizer, *
         rgb = rgb.to(device, non_blocking=True)
         second = second.to(device, non_blocking=True)
         label = label.to(device, non_blocking=True)
-        loss = F.cross_entropy(net(rgb, second), label, weight=weights, ignore_index=255)
+        loss = segmentation_loss(net(rgb, second), label, weights, cfg.weak_weight)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         with warmup(optimizer, global_step, cfg.warmup_steps):

@@ -108,7 +108,7 @@ def load_data(cfg: TrainConfig, meta: ModelMetadata, frames: Sequence[Any],
         if cfg.cache else None
     train = [SegmentationDataset(f, meta, indices=idx, options=options, roll=cfg.roll,
                                  cache_dir=cache, augment=Augment(cfg.crop, cfg.flip),
-                                 seed=cfg.seed, stream=k)
+                                 seed=cfg.seed, stream=k, weak=cfg.weak_weight > 0)
              for k, (f, idx) in enumerate(train_parts)]
     val = [SegmentationDataset(f, meta, indices=idx, options=options, roll=cfg.roll,
                                cache_dir=cache) for f, idx in val_parts]

@@ -78,6 +78,10 @@ class TrainConfig:
             (:func:`edge.metrics.curves.max_iou`) and save it with the weights
             (``ModelConfig.anomaly_prob``: edge-export, edge-eval and edge-run apply
             it). Needs a validation set. Validation's own metrics stay argmax.
+        weak_weight: the loss weight of the weak labels (``edge-label``'s
+            ``weak/``: the geometry's class where the labels are 255) relative
+            to the labels; 0 = the 255 pixels are ignored (every training
+            folder needs ``weak/`` otherwise).
     """
 
     lr: float = 0.01
@@ -108,6 +112,7 @@ class TrainConfig:
     save_last: bool = True
     head_bias: float = 0.0
     operating_point: bool = False
+    weak_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.lr <= 0:
@@ -140,6 +145,9 @@ class TrainConfig:
             raise ConfigError(f"class_weights: must all be > 0, got {list(self.class_weights)}")
         if self.delta < 0:
             raise ConfigError(f"delta: must be >= 0 pixels, got {self.delta}")
+        if not 0 <= self.weak_weight <= 1:
+            raise ConfigError(f"weak_weight: must be in [0, 1] (a fraction of a label's "
+                              f"weight, e.g. 0.2), got {self.weak_weight}")
 
 
 def _fields(cls: type) -> list[str]:

@@ -31,11 +31,12 @@ def test_record_label_train_eval(tmp_path, capsys):
     labels = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in sorted((lab / "label").iterdir())]
     assert all(lb.shape == (64, 96) and set(np.unique(lb)) <= {0, 1, 2, IGNORE} for lb in labels)
     assert (lab / "right").is_dir()                 # a stereo recording stays stereo
+    assert len(list((lab / "weak").iterdir())) == 4  # learnt at weak_weight below
     assert train_main(["--setup", "E", "--set", "depth=18", "--set", "width=16",
                        "--set", "dfm_groups=8", "--set", "input_height=64",
                        "--set", "input_width=96", "--data", str(lab), "--epochs", "1",
                        "--batch-size", "2", "--set", "val_fraction=0.25", "--out", str(run),
-                       "--no-progress", "--json"]) == 0
+                       "--set", "weak_weight=0.2", "--no-progress", "--json"]) == 0
     ckpt = run / "last.pt"
     assert ckpt.is_file()
     # the ignored pixels are not scored: at the labels' own size the metrics count exactly

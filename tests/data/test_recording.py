@@ -19,7 +19,8 @@ def test_samples_and_camera_round_trip(tmp_path):
     depth[:5] = 0.0
     depth[5, 4:7] = 70.0                                 # beyond 65.535 m: invalid
     label = rng.choice([0, 1, 2, 255], (40, 60)).astype(np.uint8)
-    n = write_sample(tmp_path, "f0", rgb, depth=depth, right=right, label=label)
+    weak = np.where(label == 255, rng.choice([0, 1, 255], (40, 60)), 255).astype(np.uint8)
+    n = write_sample(tmp_path, "f0", rgb, depth=depth, right=right, label=label, weak=weak)
     assert n == sum(p.stat().st_size for p in tmp_path.rglob("*.png"))
     intr = kernels.Intrinsics(50.0, 51.0, 30.5, 19.0, 0.1)
     write_camera(tmp_path, intr, "stereo", (2, 38, 4, 56))
@@ -30,6 +31,7 @@ def test_samples_and_camera_round_trip(tmp_path):
     assert np.array_equal(frame.rgb, rgb[2:38, 4:56])
     assert np.array_equal(frame.right, right[2:38, 4:56])
     assert np.array_equal(frame.label, label[2:38, 4:56])
+    assert np.array_equal(frame.weak, weak[2:38, 4:56])
     want = depth_millimetres(depth).astype(np.float32)[2:38, 4:56] * np.float32(1e-3)
     assert np.array_equal(frame.depth, want)
     assert frame.depth[3, 0] == 0.0                      # row 5, col 4: the 70 m pixel

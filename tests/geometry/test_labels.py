@@ -1,4 +1,5 @@
-"""Geometry labels: 255 = ignore on holes, beyond the range and near thresholds."""
+"""Geometry labels: 255 = ignore on holes, beyond the range and near thresholds; the weak
+labels where they abstain."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import pytest
 
 from edge._kernels import kernels
 from edge.errors import ConfigError
-from edge.geometry.labels import IGNORE, LabelConfig, geometry_labels
+from edge.geometry.labels import IGNORE, LabelConfig, geometry_labels, weak_labels
 from edge.geometry.segment import GeometryConfig, segment_geometry
 
 H, W = 120, 160
@@ -61,11 +62,34 @@ def test_beyond_the_sure_range_only_the_road_region_is_ignored():
     assert (label[110:118, 40:120] == 1).all()
 
 
+def test_weak_labels_give_the_geometry_class_where_the_labels_abstain():
+    rgb, disp = _frame()
+    cfg = GeometryConfig()
+    res = segment_geometry(rgb, disp, kernels.transform_disparity(disp), cfg, intrinsics=INTR)
+    label, _ = geometry_labels(res, cfg, LabelConfig(border=2))
+    weak = weak_labels(res, label, band=4)
+    assert weak.dtype == np.uint8 and weak.shape == label.shape
+    has = weak != IGNORE
+    assert not (has & (label != IGNORE)).any()                 # only where the labels abstain
+    np.testing.assert_array_equal(weak[has], res.classes[has])  # the geometry's own class
+    assert (weak[disp == 0] == IGNORE).all()                    # nothing measured: no class
+    assert (weak[61:63, 102:108] == 1).all()                    # near the threshold: drivable
+    anomaly = np.argwhere(res.classes == 2)
+    near = np.zeros_like(has)                                   # the band around the obstacle
+    near[anomaly[:, 0].min() - 4:anomaly[:, 0].max() + 5,
+         anomaly[:, 1].min() - 4:anomaly[:, 1].max() + 5] = True
+    assert not (has & near).any()
+    assert (has & ~near & (label == IGNORE) & (disp > 0)).sum() > 100   # the boundary band
+    assert (weak_labels(res, label, band=0)[near & (label == IGNORE) & (disp > 0)]
+            != IGNORE).any()
+
+
 def test_no_road_model_is_all_ignore_and_config_is_checked():
     rgb = np.zeros((H, W, 3), np.uint8)
     empty = np.zeros((H, W), np.float32)
     res = segment_geometry(rgb, empty, kernels.transform_disparity(empty))
     label, conf = geometry_labels(res, GeometryConfig())
     assert (label == IGNORE).all() and not conf.any()
+    assert (weak_labels(res, label, band=4) == IGNORE).all()
     with pytest.raises(ConfigError, match="max_range"):
         LabelConfig(max_range=0.0)

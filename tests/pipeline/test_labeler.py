@@ -23,6 +23,7 @@ def test_real_gmrp_frames_are_labelled_at_their_own_size(tmp_path):
     summary = label_source(SourceSpec("path", gmrp_dir()), out, labels=LabelConfig())
     assert summary["frames"] == 2 and summary["ignore_value"] == IGNORE
     counts = np.zeros(256, np.int64)
+    weak_px = 0
     for name in ("sample1", "sample2"):
         label = _read(out / "label" / f"{name}.png")
         truth = _read(gmrp_dir() / f"{name}_label.png")
@@ -31,6 +32,11 @@ def test_real_gmrp_frames_are_labelled_at_their_own_size(tmp_path):
         assert _read(out / "depth_u16" / f"{name}.png").dtype == np.uint16
         conf = _read(out / "confidence" / f"{name}.png")
         assert conf.shape == label.shape and not conf[label == IGNORE].any()
+        weak = _read(out / "weak" / f"{name}.png")                 # only where label abstains
+        assert weak.shape == label.shape and (weak[label != IGNORE] == IGNORE).all()
+        assert set(np.unique(weak)) <= {0, 1, IGNORE} and (weak != IGNORE).any()
+        assert (weak[:, :180] == IGNORE).all()
+        weak_px += int((weak != IGNORE).sum())
         # the reader's side crop (rows 0:690, cols 180:1100) is 255 in the labels
         assert (label[:, :180] == IGNORE).all() and (label[:, 1100:] == IGNORE).all()
         assert (label[690:] == IGNORE).all()
@@ -42,6 +48,7 @@ def test_real_gmrp_frames_are_labelled_at_their_own_size(tmp_path):
     total = counts.sum()
     assert abs(summary["ignored"] - counts[IGNORE] / total) < 1e-9
     assert abs(summary["labelled"] + summary["ignored"] - 1.0) < 1e-9
+    assert abs(summary["weak"] - weak_px / total) < 1e-9 and summary["weak"] < summary["ignored"]
     kept = total - counts[IGNORE]
     assert abs(summary["classes"]["anomaly"] - counts[2] / kept) < 1e-9
     assert json.loads((out / "summary.json").read_text())["frames"] == 2
@@ -54,3 +61,4 @@ def test_real_gmrp_frames_are_labelled_at_their_own_size(tmp_path):
     assert np.array_equal(b.rgb, a.rgb)
     assert np.abs(b.depth - a.depth).max() < 6e-4          # metres: millimetre rounding
     assert set(np.unique(b.label)) <= {0, 1, 2, IGNORE}
+    assert b.weak is not None and b.weak.shape == b.label.shape

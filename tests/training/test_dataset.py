@@ -3,15 +3,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from edge._kernels import kernels
 from edge.data.readers import open_dataset
+from edge.errors import InputError
 from edge.model_config import load_model_config
 from edge.models import model_metadata
-from edge.preprocess import frame_inputs
-from edge.training.dataset import Augment, ConcatSamples, SegmentationDataset
+from edge.preprocess import frame_inputs, resize_label
+from edge.training.dataset import WEAK, Augment, ConcatSamples, SegmentationDataset, dataset_key
 from tests.helpers.training_data import TINY_TRAIN_MODEL, write_tiny_dataset
 
 
@@ -98,3 +101,26 @@ def test_several_folders_concatenate_in_order_with_their_own_draws(frames, meta,
     assert any(not np.array_equal(first, second) for first, second in draws)
     streams.set_epoch(1)
     np.testing.assert_array_equal(streams[len(frames)][0].numpy(), draws[0][1])
+
+
+def test_weak_targets_fill_only_the_ignored_pixels(frames, meta):
+    f = frames[1]
+    label = f.label.copy()
+    label[:20] = 255
+    weak = np.full_like(label, 255)
+    weak[:10] = 1                                 # under the ignored rows: weak drivable
+    weak[30:40] = 0                               # under labelled rows: the label wins
+    frame = dataclasses.replace(f, label=label, weak=weak)
+    target = SegmentationDataset([frame], meta, weak=True)[0][2].numpy()
+    ref = frame_inputs(frame, meta).label
+    small = resize_label(weak, *ref.shape)
+    np.testing.assert_array_equal(
+        target, np.where((ref == 255) & (small != 255), WEAK + small, ref))
+    assert (target == WEAK + 1).any() and (target == 255).any() and not (target == WEAK).any()
+    np.testing.assert_array_equal(SegmentationDataset([frame], meta)[0][2].numpy(), ref)
+    with pytest.raises(InputError, match="weak/"):
+        SegmentationDataset([f], meta, weak=True)[0]
+    opts = kernels.DTOptions()
+    keys = [dataset_key(frames, meta, options=opts, roll=None, height=64, width=96, weak=w)[0]
+            for w in (False, True)]
+    assert keys[0] != keys[1]

@@ -157,3 +157,16 @@ def test_operating_point_is_chosen_on_validation_and_saved_with_the_weights(data
     assert _set_operating_point(model, {"best_threshold": {"anomaly": {
         "iou": 5.0, "threshold": 0.0}}}) is None
     assert model.config.anomaly_prob == 0.62
+
+
+def test_weak_weight_needs_the_weak_labels_of_edge_label(data, tmp_path):
+    from edge.errors import ConfigError, InputError
+
+    over = {**TINY_TRAIN_MODEL, "epochs": 1, "cache_dir": str(tmp_path / "cache"),
+            "weak_weight": 0.2}
+    with pytest.raises(InputError, match="weak/ folder edge-label writes"):
+        train("E", data[0], out_dir=tmp_path / "run", overrides=over, device="cpu",
+              progress=False)
+    with pytest.raises(ConfigError, match="weak_weight"):
+        train("E", data[0], out_dir=tmp_path / "run2", overrides={**over, "weak_weight": 2},
+              device="cpu", progress=False)

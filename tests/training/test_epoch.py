@@ -55,3 +55,35 @@ def test_the_step_loss_ignores_255_labels():
                          ctx=DistContext(), device=torch.device("cpu"), weights=weights,
                          epoch=0, first_step=0, steps=1, log=None, progress=False)
     assert losses == pytest.approx([want], rel=1e-5)
+
+
+def test_weak_labels_weigh_in_at_weak_weight():
+    """segmentation_loss against a numpy reference: WEAK + k is class k at weak_weight (times
+    its class weight), 255 is nothing; weak_weight 0 ignores the weak labels."""
+    import numpy as np
+    import torch.nn.functional as F
+
+    from edge.training.dataset import WEAK
+    from edge.training.epoch import segmentation_loss
+
+    torch.manual_seed(1)
+    logits = torch.randn(2, 3, 5, 7, dtype=torch.float64)
+    target = torch.randint(0, 3, (2, 5, 7))
+    target[:, 0] = 255
+    target[:, 1:3] = WEAK + torch.randint(0, 3, (2, 2, 7))
+    weights = torch.tensor([1.0, 1.0, 5.0], dtype=torch.float64)
+    t = target.numpy()
+    weak = (t >= WEAK) & (t != 255)
+    cls = np.where(weak, t - WEAK, t)
+    keep = cls != 255
+    cls = np.where(keep, cls, 0)
+    lg = logits.numpy()
+    logp = lg - np.log(np.exp(lg).sum(axis=1, keepdims=True))
+    ce = -np.take_along_axis(logp, cls[:, None], axis=1)[:, 0]
+    w = weights.numpy()[cls] * keep * np.where(weak, 0.2, 1.0)
+    assert float(segmentation_loss(logits, target, weights, 0.2)) == pytest.approx(
+        float((w * ce).sum() / w.sum()), rel=1e-12)
+    hard = torch.where(torch.from_numpy(weak), 255, target)
+    want = float(F.cross_entropy(logits, hard, weight=weights, ignore_index=255))
+    assert float(segmentation_loss(logits, target, weights, 0.0)) == pytest.approx(want)
+    assert float(segmentation_loss(logits, hard, weights, 0.2)) == pytest.approx(want)

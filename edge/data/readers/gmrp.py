@@ -97,6 +97,7 @@ class GMRPDataset(FrameDataset):
                     found.setdefault(m["stem"], {})[kind] = path
             self._files = {k: v for k, v in sorted(found.items()) if "rgb" in v and "depth" in v}
         self._right = _stems(base / "right")
+        self._weak = _stems(base / "weak")
         super().__init__(base, list(self._files))
 
     def _expected(self) -> str:
@@ -137,12 +138,14 @@ class GMRPDataset(FrameDataset):
         label = self._apply_crop(_read_label(files["label"]), files["label"]) \
             if "label" in files else None
         crop = Crop(*self.crop, *rgb.shape[:2]) if self.crop is not None else None
-        right = None
+        right = weak = None
         if name in self._right:
             right = self._apply_crop(_read_rgb(self._right[name]), self._right[name])
+        if name in self._weak:
+            weak = self._apply_crop(_read_label(self._weak[name]), self._weak[name])
         return Frame(name=name, rgb=self._apply_crop(rgb, files["rgb"]), intrinsics=intr,
                      depth=depth, disparity=kernels.depth_to_disparity(depth, intr),
-                     label=label, crop=crop, right=right)
+                     label=label, crop=crop, right=right, weak=weak)
 
 
 # ----------------------------------------------------------------------------- synthetic
