@@ -15,9 +15,23 @@ inputs from SGBM as well); IoU and the anomaly precision (a model that paints
 what its labels never show as anomaly has a low one). Each model chooses its
 operating point (``edge-train --set operating_point=true``) on ``--val-drives``
 more drives, the label model on their geometry labels only, and is scored at it
-and at argmax.
+and at argmax. With ``--weak-weight W`` (default 0.2) a third model is the label
+model trained with ``edge-label``'s weak labels too (``--set weak_weight=W``).
 
-With the operating point (2026-12-24, an AVX2-only EPYC, the defaults, 22 min): the
+Weak labels (2026-12-24, an AVX2-only EPYC, the defaults, 31 min): at its point
+(p >= 0.840) drivable IoU 0.941 and anomaly 0.512, precision 0.826, on every pixel,
+against the label model's 0.923, 0.532, 0.791; on the labels' pixels 0.620 (0.662). Its
+false anomaly pixels away from any anomaly on the pixels the labels ignore: 0.9 k at
+p >= 0.7 (4.1 k). Scratch runs over the same kept ``--work`` (the same seeds give the same
+data and, here, the same label model to the digit): the weak labels without the
+``colour_band`` gap around each anomaly taught thinner anomalies (best IoU over the
+threshold 0.535 every pixel, as without weak labels); with it 0.555, on the labels'
+pixels 0.669 (without weak labels 0.698); at 256 x 320 with the flip average 0.597 every
+pixel (the geometry mode 0.594), 0.721 on the labels' pixels (0.736). A threshold chosen on
+the drives' geometry labels, or on their labels and weak labels together (0.85, 0.90),
+lands above the best one on ground truth (0.6-0.7): it chooses the teacher's caution.
+
+With the operating point (2026-12-24, an AVX2-only EPYC, the defaults then, 22 min): the
 label model at p >= 0.863 scores 0.532 on every pixel, precision 0.791 (argmax 0.481,
 0.575), and 0.662 on the labels' pixels (argmax 0.661) against the labels' 0.736; the
 ground-truth model at p >= 0.720 0.676 (argmax 0.651). The threshold trades the label
@@ -116,7 +130,7 @@ reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
 --images ../shared/data/gmrp --save-masks`` with older code).
 
-    python tools/bench_selfsup.py                # 22 min on 2 cores, ~4 GB in the temp dir
+    python tools/bench_selfsup.py                # 31 min on 2 cores, ~4 GB in the temp dir
     python tools/bench_selfsup.py --train-frames 192 --drives 8 --epochs 24  # 8 min, weaker
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
     python tools/bench_selfsup.py --device cuda --train-frames 6144 --drives 256  # a GPU
