@@ -94,8 +94,8 @@ def label_source(spec: SourceSpec, out_dir: str | os.PathLike[str], *,
 
     Returns:
         The summary written to ``summary.json``: frames, pixel fractions
-        (``labelled``, ``ignored``, ``weak``: of the ignored ones, those with a
-        weak label; per class of the labelled ones), degraded
+        (``labelled``, ``ignored``, ``weak``: the ignored ones that have a weak
+        label; per class of the labelled ones), degraded
         frames, the crop.
 
     Raises:

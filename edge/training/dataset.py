@@ -123,7 +123,7 @@ def _folder_stamp(root: Path) -> list[tuple[str, int]]:
 
 
 def dataset_key(frames: Any, meta: ModelMetadata, *, options: Any, roll: float | None,
-                height: int, width: int, weak: bool = False) -> tuple[str, dict[str, Any]]:
+                height: int, width: int) -> tuple[str, dict[str, Any]]:
     """The cache key of a dataset's network inputs, and the description it hashes
     (:func:`kernels.cache.content_key`).
 
@@ -135,7 +135,6 @@ def dataset_key(frames: Any, meta: ModelMetadata, *, options: Any, roll: float |
         options: the ``kernels.DTOptions`` in use.
         roll: fixed-rig roll, radians, or None.
         height, width: network input size, pixels.
-        weak: the targets carry the weak labels (a key of its own).
     """
     root = Path(getattr(frames, "root", ".")).resolve()
     reader = {k: getattr(frames, k) for k in ("crop", "focal", "baseline", "max_depth_mm",
@@ -156,8 +155,6 @@ def dataset_key(frames: Any, meta: ModelMetadata, *, options: Any, roll: float |
         "rgb_norm": [list(meta.rgb_mean), list(meta.rgb_std)],
         "second_norm": [list(meta.second_mean), list(meta.second_std)],
     }
-    if weak:
-        desc["weak"] = WEAK
     return content_key(desc), desc
 
 
@@ -204,7 +201,7 @@ class SegmentationDataset(Dataset):
         self.cache_dir: Path | None = None
         if cache_dir is not None:
             key, desc = dataset_key(frames, meta, options=self.options, roll=roll,
-                                    height=self.height, width=self.width, weak=self.weak)
+                                    height=self.height, width=self.width)
             self.cache_dir = Path(cache_dir) / key
             self.cache_dir.mkdir(parents=True, exist_ok=True)
             if not (self.cache_dir / "key.json").exists():
@@ -223,29 +220,41 @@ class SegmentationDataset(Dataset):
 
     def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The un-augmented arrays of dataset frame ``i`` (an index into ``frames``):
-        rgb (3, h, w), second (c, h, w) float32 and label (h, w) uint8 (the target)."""
+        rgb (3, h, w), second (c, h, w) float32 and the target (h, w) uint8.
+
+        A cache entry holds the label and, when the frame has them, its weak labels
+        (both at the network size), so a run with and one without ``weak`` share it.
+        """
         path = self.cache_dir / f"{self._names(i)}.npz" if self.cache_dir else None
         if path is not None and path.exists():
             try:
                 with np.load(path) as z:
-                    return z["rgb"], z["second"], z["label"]
+                    if not self.weak:
+                        return z["rgb"], z["second"], z["label"]
+                    if "weak" in z:
+                        return z["rgb"], z["second"], _with_weak(z["label"], z["weak"])
             except (OSError, ValueError, KeyError):
                 path.unlink(missing_ok=True)           # a damaged entry: recompute it
         frame = self.frames[i]
         if frame.label is None:
             raise InputError(f"frame {frame.name!r} has no label; training and validation "
                              f"need label/ images (0 background, 1 drivable, 2 anomaly)")
+        if self.weak and frame.weak is None:
+            raise InputError(f"frame {frame.name!r} has no weak label (weak/); weak_weight > 0 "
+                             f"needs the weak/ folder edge-label writes: label the data "
+                             f"again, or set weak_weight=0")
         bundle = frame_inputs(frame, self.meta, height=self.height, width=self.width,
                               roll=self.roll, options=self.options)
         rgb, second = bundle.feed["rgb"][0], bundle.feed["second"][0]
         label = np.ascontiguousarray(bundle.label, dtype=np.uint8)
-        if self.weak:
-            label = _with_weak(frame, label)
+        arrays = {"rgb": rgb, "second": second, "label": label}
+        if frame.weak is not None:
+            arrays["weak"] = resize_label(frame.weak, *label.shape)
         if path is not None:
             with atomic_path(path) as tmp:
                 with open(tmp, "wb") as fh:
-                    np.savez(fh, rgb=rgb, second=second, label=label)
-        return rgb, second, label
+                    np.savez(fh, **arrays)
+        return rgb, second, _with_weak(label, arrays["weak"]) if self.weak else label
 
     def __getitem__(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         i = self.indices[k]
@@ -258,14 +267,9 @@ class SegmentationDataset(Dataset):
                 torch.from_numpy(label.astype(np.int64)))
 
 
-def _with_weak(frame: Frame, label: np.ndarray) -> np.ndarray:
-    """(h, w) uint8 target: the label, and ``WEAK + k`` where it is 255 and the frame's
-    weak label (resized to the label's size, nearest) is class ``k``."""
-    if frame.weak is None:
-        raise InputError(f"frame {frame.name!r} has no weak label (weak/); weak_weight > 0 "
-                         f"needs the weak/ folder edge-label writes: label the data again, "
-                         f"or set weak_weight=0")
-    weak = resize_label(frame.weak, *label.shape)
+def _with_weak(label: np.ndarray, weak: np.ndarray) -> np.ndarray:
+    """(h, w) uint8 target: the label, and ``WEAK + k`` where it is 255 and the weak
+    label is class ``k`` (both (h, w) uint8 at the network size)."""
     return np.where((label == 255) & (weak != 255), WEAK + weak, label).astype(np.uint8)
 
 

@@ -14,7 +14,7 @@ from edge.errors import InputError
 from edge.model_config import load_model_config
 from edge.models import model_metadata
 from edge.preprocess import frame_inputs, resize_label
-from edge.training.dataset import WEAK, Augment, ConcatSamples, SegmentationDataset, dataset_key
+from edge.training.dataset import WEAK, Augment, ConcatSamples, SegmentationDataset
 from tests.helpers.training_data import TINY_TRAIN_MODEL, write_tiny_dataset
 
 
@@ -103,7 +103,7 @@ def test_several_folders_concatenate_in_order_with_their_own_draws(frames, meta,
     np.testing.assert_array_equal(streams[len(frames)][0].numpy(), draws[0][1])
 
 
-def test_weak_targets_fill_only_the_ignored_pixels(frames, meta):
+def test_weak_targets_fill_only_the_ignored_pixels(frames, meta, tmp_path):
     f = frames[1]
     label = f.label.copy()
     label[:20] = 255
@@ -111,16 +111,19 @@ def test_weak_targets_fill_only_the_ignored_pixels(frames, meta):
     weak[:10] = 1                                 # under the ignored rows: weak drivable
     weak[30:40] = 0                               # under labelled rows: the label wins
     frame = dataclasses.replace(f, label=label, weak=weak)
-    target = SegmentationDataset([frame], meta, weak=True)[0][2].numpy()
     ref = frame_inputs(frame, meta).label
     small = resize_label(weak, *ref.shape)
-    np.testing.assert_array_equal(
-        target, np.where((ref == 255) & (small != 255), WEAK + small, ref))
-    assert (target == WEAK + 1).any() and (target == 255).any() and not (target == WEAK).any()
-    np.testing.assert_array_equal(SegmentationDataset([frame], meta)[0][2].numpy(), ref)
+    want = np.where((ref == 255) & (small != 255), WEAK + small, ref)
+    assert (want == WEAK + 1).any() and (want == 255).any() and not (want == WEAK).any()
+    # computed, then from the cache entry a run without weak labels wrote, and the reverse
+    cache = tmp_path / "c"
+    np.testing.assert_array_equal(SegmentationDataset([frame], meta, weak=True)[0][2].numpy(),
+                                  want)
+    plain = SegmentationDataset([frame], meta, cache_dir=cache)
+    np.testing.assert_array_equal(plain[0][2].numpy(), ref)
+    cached = SegmentationDataset([frame], meta, cache_dir=cache, weak=True)
+    assert cached.cache_dir == plain.cache_dir
+    np.testing.assert_array_equal(cached[0][2].numpy(), want)
+    np.testing.assert_array_equal(plain[0][2].numpy(), ref)
     with pytest.raises(InputError, match="weak/"):
         SegmentationDataset([f], meta, weak=True)[0]
-    opts = kernels.DTOptions()
-    keys = [dataset_key(frames, meta, options=opts, roll=None, height=64, width=96, weak=w)[0]
-            for w in (False, True)]
-    assert keys[0] != keys[1]
