@@ -62,7 +62,7 @@ def segmentation_loss(logits: torch.Tensor, target: torch.Tensor,
         with no weak labels, ``F.cross_entropy(..., weight, ignore_index=255)``.
     """
     weak = (target >= WEAK) & (target != 255)
-    if weak_weight <= 0 or not bool(weak.any()):
+    if weak_weight <= 0:
         return F.cross_entropy(logits, torch.where(weak, 255, target), weight=weights,
                                ignore_index=255)
     classes = torch.where(weak, target - WEAK, target)
