@@ -18,6 +18,18 @@ more drives, the label model on their geometry labels only, and is scored at it
 and at argmax. With ``--weak-weight W`` (default 0.2) a third model is the label
 model trained with ``edge-label``'s weak labels too (``--set weak_weight=W``).
 
+The geometry's seeds beyond the sure range (``geometry.far_seeds``, 2026-12-24, an
+AVX2-only EPYC, the defaults, 33 min; before: ``--pipeline-set geometry.far_seeds=false``):
+the geometry mode 0.686 on every pixel (0.594), its labels 0.772 on their 88 % (0.736);
+the label model at p >= 0.949 0.507, 0.612 on the labels' pixels (argmax 0.384, precision
+0.41: the labels now mark far anomalies and leave the far road at 255); with weak labels
+at p >= 0.889 0.571, 0.692 (drivable 0.942, precision 0.81): better on every figure; the
+ground-truth model 0.676 (unchanged: the same inputs), under the geometry mode.
+The 40 rendered seeds (``--seeds``) 0.661 (0.629), precision 0.898 (0.908); GMRP unchanged.
+At the scenes' size (``--input 256 320 --seeds 0 0``, 53 min) the ground-truth model beats the
+mode (0.747 at p >= 0.759), the label models do not: with weak labels 0.604 at p >= 0.893,
+0.712 on the labels' pixels against their 0.772; without them 0.515, 0.711.
+
 Weak labels (2026-12-24, an AVX2-only EPYC, the defaults, 31 min): at its point
 (p >= 0.840) drivable IoU 0.941 and anomaly 0.512, precision 0.826, on every pixel,
 against the label model's 0.923, 0.532, 0.791; on the labels' pixels 0.620 (0.662). Its
@@ -128,11 +140,15 @@ to frame, and these do not: of the 16.8 k, 10.8 k are anomalies beside the road 
 Real part: the geometry mode on the two shared GMRP frames, scored on the
 reader's crop (rows 0:690, columns 180:1100), as the issue's table; with
 ``--baseline-masks DIR`` also the masks of an earlier run (``edge-run
---images ../shared/data/gmrp --save-masks`` with older code).
+--images ../shared/data/gmrp --save-masks`` with older code); and on the rendered
+single scenes of ``--seeds`` (default 200-239, held out). ``--pipeline-set KEY=VALUE``
+(edge-run's ``--set`` keys) changes every geometry run of the bench: the labels, the
+mode, the real frames and the seeds.
 
     python tools/bench_selfsup.py                # 31 min on 2 cores, ~4 GB in the temp dir
     python tools/bench_selfsup.py --train-frames 192 --drives 8 --epochs 24  # 8 min, weaker
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
+    python tools/bench_selfsup.py --pipeline-set geometry.far_seeds=false  # the rule before
     python tools/bench_selfsup.py --device cuda --train-frames 6144 --drives 256  # a GPU
 """
 
@@ -148,7 +164,7 @@ import cv2
 import numpy as np
 
 from edge.data.readers import open_dataset
-from edge.data.synthetic import SceneConfig, write_dataset
+from edge.data.synthetic import SceneConfig, render_scene, write_dataset
 from edge.geometry.labels import LabelConfig
 from edge.overrides import parse_set_args
 from edge.pipeline import Pipeline
@@ -278,7 +294,7 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
     val_drives = write_drives(work / "val", scene, args.val_drives * (
         args.train_frames // args.drives), args.val_drives, args.seed + 20_000) \
         if args.val_drives else []
-    stereo = pipeline_config(disparity="stereo")
+    stereo = pipeline_config(args.geometry, disparity="stereo")
     labels_config = LabelConfig(margin=args.margin, border=args.border)
     t0 = time.perf_counter()
     train_geo, train_share = _label(train_drives, work / "train_geo", stereo, labels_config)
@@ -347,9 +363,11 @@ def _gmrp_dir() -> Path:
     raise SystemExit("the GMRP samples are not in ../shared/data/gmrp nor /work/shared/data/gmrp")
 
 
-def real(baseline: Path | None) -> list[tuple[str, str, float, float, str, float]]:
+def real(baseline: Path | None, overrides: dict
+         ) -> list[tuple[str, str, float, float, str, float]]:
+    """Rows of the GMRP table; ``overrides``: ``--pipeline-set`` keys of the geometry run."""
     ds = open_dataset(_gmrp_dir())
-    pipe = Pipeline()
+    pipe = Pipeline(config=pipeline_config(overrides))
     runs: dict[str, dict[str, np.ndarray]] = {"after (this code)": {}}
     for i in range(len(ds)):
         frame = ds[i]
@@ -374,6 +392,21 @@ def real(baseline: Path | None) -> list[tuple[str, str, float, float, str, float
                          t.precision(2)))
         rows.append((run, "pooled", float("nan"), pooled.iou(2), "", pooled.precision(2)))
     return rows
+
+
+def rendered(seeds: range, overrides: dict) -> tuple[Tally, float]:
+    """The geometry mode (SGBM) on rendered single scenes 320 x 240 of ``seeds``: the pooled
+    tally and the median time of the mode itself per frame (the pipeline's ``inference``
+    stage: after SGBM and the DT), ms."""
+    pipe = Pipeline(config=pipeline_config(overrides))
+    cfg = SceneConfig(height=240, width=320)
+    tally, ms = Tally(), []
+    for seed in seeds:
+        frame = render_scene(cfg, seed)
+        result = pipe.process(frame.rgb, frame.right)
+        tally.add(result.classes, frame.label)
+        ms.append(result.timings_ms["inference"])
+    return tally, float(np.median(ms))
 
 
 def main() -> None:
@@ -408,7 +441,14 @@ def main() -> None:
     p.add_argument("--work", type=Path, help="keep the data and runs here (default: a temp dir)")
     p.add_argument("--skip-synthetic", action="store_true")
     p.add_argument("--baseline-masks", type=Path, help="masks/ of an earlier edge-run")
+    p.add_argument("--seeds", type=int, nargs=2, default=(200, 240), metavar=("FIRST", "END"),
+                   help="also score the geometry mode on the rendered single scenes of "
+                        "seeds FIRST..END-1 (held out: the rules were set on 0-11)")
+    p.add_argument("--pipeline-set", dest="geometry", action="append", metavar="KEY=VALUE",
+                   help="edge-run --set key of every geometry run here (the labels, the "
+                        "mode; repeatable), e.g. geometry.far_seeds=false")
     args = p.parse_args()
+    args.geometry = parse_set_args(args.geometry)
     import torch
 
     torch.set_num_threads(args.threads)
@@ -419,9 +459,16 @@ def main() -> None:
     print("\nGeometry mode on the two real GMRP frames (scored on the crop 0:690, 180:1100)\n")
     print("| run | frame | drivable IoU | anomaly IoU | anomaly px labelled / predicted | "
           "anomaly precision |\n|---|---|---:|---:|---:|---:|")
-    for run, name, d, a, px, pr in real(args.baseline_masks):
+    for run, name, d, a, px, pr in real(args.baseline_masks, args.geometry):
         dv = "" if np.isnan(d) else f"{d:.3f}"
         print(f"| {run} | {name} | {dv} | {a:.3f} | {px} | {pr:.3f} |")
+    seeds = range(*args.seeds)
+    if seeds:
+        t, ms = rendered(seeds, args.geometry)
+        print(f"\nGeometry mode on {len(seeds)} rendered scenes 320x240 (SGBM, seeds "
+              f"{seeds.start}-{seeds.stop - 1}): drivable IoU {t.iou(1):.3f}, anomaly IoU "
+              f"{t.iou(2):.3f}, anomaly precision {t.precision(2):.3f}; the mode "
+              f"{ms:.1f} ms per frame (median, after SGBM and the DT)")
     if args.skip_synthetic:
         return
     with tempfile.TemporaryDirectory() as tmp:

@@ -4,16 +4,29 @@ Inputs are a frame's :class:`edge.geometry.noise.RoadGeometry` (height above
 the fitted road plane, its noise sigma, depth, pixel footprints) and the
 road region of :mod:`edge.geometry.segment`. The rules, in order:
 
-1. **Sure range.** Only pixels where ``anomaly_sigmas`` height sigmas are
-   at most ``detect_height`` (metres) may seed an anomaly: beyond that range
-   the sensor cannot resolve an obstacle of that height (a curb stone,
-   10 cm by default) from its own noise. ``sigma_h`` grows with Z (with Z^2
-   in depth), so this is a range limit per sensor and per frame (GMRP's D415:
-   about 9 m on a good road, 4-5 m on its reflective corridor floor).
+1. **Sure range.** Where ``anomaly_sigmas`` height sigmas are at most
+   ``detect_height`` (metres) the sensor resolves an obstacle of that height
+   (a curb stone, 10 cm by default) from its own noise; beyond it, it cannot.
+   ``sigma_h`` grows with Z (with Z^2 in depth), so this is a range limit per
+   sensor and per frame (GMRP's D415: about 9 m on a good road, 4-5 m on its
+   reflective corridor floor). The range limits what the geometry may call
+   free road (the labels of :mod:`edge.geometry.labels` abstain on the road
+   beyond it), not what it may call an obstacle: a pixel beyond it that
+   departs by ``anomaly_sigmas`` rises by more than ``detect_height`` and is
+   no likelier to be noise than a near one, so it seeds an anomaly too
+   (``far_seeds``; off, only pixels within the range seed, the rule before
+   2026-12-24). Noise that fakes a blob far away, where a pixel's footprint
+   is large and ``min_area`` passes with a few pixels, is rule 6's to drop
+   (:mod:`edge.geometry.colour`: unless colour confirms it or it departs by
+   ``sure_sigmas``). Measured, off -> on: the rendered drives of
+   ``tools/bench_selfsup.py`` (48 held-out frames) anomaly IoU 0.594 ->
+   0.686 at precision 0.915 -> 0.921, 40 held-out rendered seeds 0.629 ->
+   0.661 at 0.908 -> 0.898; the two GMRP frames unchanged.
 2. **Strong pixels**: valid pixels of the region, inside the right image's
-   field of view, whose height departs from the plane by more than
-   ``anomaly_sigmas`` noise sigmas (3: a false-alarm rate of 0.27 % per pixel
-   for Gaussian noise), by more than ``anomaly_threshold`` disparity pixels
+   field of view (and within the sure range without ``far_seeds``), whose
+   height departs from the plane by more than ``anomaly_sigmas`` noise
+   sigmas (3: a false-alarm rate of 0.27 % per pixel for Gaussian noise), by
+   more than ``anomaly_threshold`` disparity pixels
    (the matcher's integer step) and by at least ``min_height`` metres (2 cm:
    above the 13 mm level change a wheelchair route may have, with a bevel,
    under the ADA standard's 303.3).
@@ -63,7 +76,7 @@ class AnomalyMasks:
 
     Attributes:
         anomaly: the kept anomalies (rules 1-4).
-        strong: the strong pixels (rule 2, within the sure range).
+        strong: the strong pixels (rule 2).
         sure: pixels where the sensor resolves ``detect_height`` (rule 1).
     """
 
@@ -88,8 +101,9 @@ def find_anomalies(geo: Any, valid: np.ndarray, region: np.ndarray, road: np.nda
     z = np.abs(geo.residual) / np.maximum(geo.sigma_d, np.float32(1e-6))
     dev = np.abs(geo.residual)
     sure = valid & (cfg.anomaly_sigmas * geo.sigma_h <= cfg.detect_height)
-    rising = (valid & inside & sure & (z > cfg.anomaly_sigmas)
-              & (dev > cfg.anomaly_threshold) & (np.abs(geo.height) >= cfg.min_height))
+    seedable = valid & inside if cfg.far_seeds else valid & inside & sure
+    rising = (seedable & (z > cfg.anomaly_sigmas) & (dev > cfg.anomaly_threshold)
+              & (np.abs(geo.height) >= cfg.min_height))
     strong = region & rising & ~_border(rising, region, geo, cfg.on_road)
     departs = valid & (z > cfg.weak_sigmas) & (dev > cfg.weak_threshold)
     holes = region & ~valid & ~road

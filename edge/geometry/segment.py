@@ -35,8 +35,9 @@ The project's reading, step by step:
    in obstacles standing on the road even where they cover its edge (a
    curb, a box at the border), which a per-row extent would miss.
 5. **Anomalies** in metric terms (:mod:`edge.geometry.anomaly`): height
-   above (or depth below) the road plane against the noise model, within
-   the range where the sensor resolves ``detect_height``, at least
+   above (or depth below) the road plane against the noise model, at any
+   range (beyond the sure range, where the sensor cannot resolve
+   ``detect_height``, a departing pixel rises by more than that), at least
    ``min_height`` tall, grown by hysteresis, kept when at least
    ``min_area`` cm^2; on sequences, persistence over ``persist_k`` of
    ``persist_n`` frames (the pipeline's, :class:`edge.geometry.anomaly.Persistence`).
@@ -96,8 +97,11 @@ class GeometryConfig:
             disparity pixels (the matcher's integer step).
         weak_threshold: weak pixels also depart by more than this, pixels.
         min_height: strong pixels rise (or sink) at least this much, metres.
-        detect_height: anomalies are sought where ``anomaly_sigmas`` height
-            sigmas stay under this, metres (the sure range).
+        detect_height: the sensor resolves an obstacle this tall, metres, where
+            ``anomaly_sigmas`` height sigmas stay under it (the sure range:
+            the labels abstain on the road beyond it).
+        far_seeds: strong pixels beyond the sure range seed anomalies too
+            (they rise by more than ``detect_height``); False: only within it.
         min_area: smallest anomaly, cm^2 of strong pixels.
         on_road: a departing component with less than this fraction of its
             area on the road region is the road's border, not an anomaly.
@@ -132,6 +136,7 @@ class GeometryConfig:
     weak_threshold: float = 0.5
     min_height: float = 0.02
     detect_height: float = 0.10
+    far_seeds: bool = True
     min_area: float = 25.0
     on_road: float = 0.5
     persist_k: int = 1

@@ -76,3 +76,18 @@ def test_the_pipeline_applies_persistence_on_sequences():
     assert (second.classes[80:92, 40:60] == 2).all()
     single = Pipeline(precompile=False, intrinsics=INTR).process(rgb, disparity=disp)
     assert (single.classes[80:92, 40:60] == 2).all()
+
+
+def test_a_tall_obstacle_beyond_the_sure_range_seeds_an_anomaly():
+    """Rule 1 limits what is called free road, not what is called an obstacle (far_seeds)."""
+    disp = flat_road()
+    disp[42:48, 60:80] += 3.5        # 3.5 sigmas of a 1 px matcher, ~15 cm at Z ~ 2.6 m
+    rgb = np.full((H, W, 3), 110, np.uint8)
+    dt = kernels.transform_disparity(flat_road())
+    found = {}
+    for far in (True, False):
+        cfg = GeometryConfig(stereo_sigma=1.0, colour_refine=False, far_seeds=far)
+        res = segment_geometry(rgb, disp, dt, cfg, intrinsics=INTR)
+        assert not res.sure[42:48, 60:80].any()          # 3 sigma_h > 10 cm there
+        found[far] = res.classes[42:48, 60:80] == 2
+    assert found[True].all() and not found[False].any()
