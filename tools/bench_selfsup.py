@@ -294,7 +294,7 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
     val_drives = write_drives(work / "val", scene, args.val_drives * (
         args.train_frames // args.drives), args.val_drives, args.seed + 20_000) \
         if args.val_drives else []
-    stereo = pipeline_config(args.geometry, disparity="stereo")
+    stereo = pipeline_config(args.pipeline, disparity="stereo")
     labels_config = LabelConfig(margin=args.margin, border=args.border)
     t0 = time.perf_counter()
     train_geo, train_share = _label(train_drives, work / "train_geo", stereo, labels_config)
@@ -444,11 +444,11 @@ def main() -> None:
     p.add_argument("--seeds", type=int, nargs=2, default=(200, 240), metavar=("FIRST", "END"),
                    help="also score the geometry mode on the rendered single scenes of "
                         "seeds FIRST..END-1 (held out: the rules were set on 0-11)")
-    p.add_argument("--pipeline-set", dest="geometry", action="append", metavar="KEY=VALUE",
+    p.add_argument("--pipeline-set", action="append", metavar="KEY=VALUE",
                    help="edge-run --set key of every geometry run here (the labels, the "
                         "mode; repeatable), e.g. geometry.far_seeds=false")
     args = p.parse_args()
-    args.geometry = parse_set_args(args.geometry)
+    args.pipeline = parse_set_args(args.pipeline_set)
     import torch
 
     torch.set_num_threads(args.threads)
@@ -459,12 +459,12 @@ def main() -> None:
     print("\nGeometry mode on the two real GMRP frames (scored on the crop 0:690, 180:1100)\n")
     print("| run | frame | drivable IoU | anomaly IoU | anomaly px labelled / predicted | "
           "anomaly precision |\n|---|---|---:|---:|---:|---:|")
-    for run, name, d, a, px, pr in real(args.baseline_masks, args.geometry):
+    for run, name, d, a, px, pr in real(args.baseline_masks, args.pipeline):
         dv = "" if np.isnan(d) else f"{d:.3f}"
         print(f"| {run} | {name} | {dv} | {a:.3f} | {px} | {pr:.3f} |")
     seeds = range(*args.seeds)
     if seeds:
-        t, ms = rendered(seeds, args.geometry)
+        t, ms = rendered(seeds, args.pipeline)
         print(f"\nGeometry mode on {len(seeds)} rendered scenes 320x240 (SGBM, seeds "
               f"{seeds.start}-{seeds.stop - 1}): drivable IoU {t.iou(1):.3f}, anomaly IoU "
               f"{t.iou(2):.3f}, anomaly precision {t.precision(2):.3f}; the mode "
@@ -480,7 +480,8 @@ def main() -> None:
               f"320x240, network {args.input[1]}x{args.input[0]}, {args.epochs} epochs, "
               f"seed {args.seed}, labels --margin {args.margin:g} --border {args.border}, "
               f"weak_weight {args.weak_weight:g}"
-              f"{', --set ' + ' '.join(args.overrides) if args.overrides else ''})\n")
+              f"{', --set ' + ' '.join(args.overrides) if args.overrides else ''}"
+              f"{''.join(', --pipeline-set ' + kv for kv in args.pipeline_set or ())})\n")
         rows = synthetic(args, work)
         print("| labels / model | drivable IoU | anomaly IoU | anomaly precision | note |\n"
               "|---|---:|---:|---:|---|")
