@@ -83,7 +83,6 @@ def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, g
     h, w = anomaly.shape
     n, labels, stats, _ = cv2.connectedComponentsWithStats(anomaly.view(np.uint8))
     out = np.zeros((h, w), bool)
-    bgr = np.ascontiguousarray(rgb[..., ::-1])
     slope = _row_slope(geo.road_disparity)
     floor = max(cfg.min_area, 1e-9)
     for k in range(1, n):
@@ -96,7 +95,7 @@ def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, g
         x1, y1 = min(w, x + bw + margin), min(h, y + bh + margin)
         window = (slice(y0, y1), slice(x0, x1))
         comp = labels[window] == k
-        cut = _grabcut(bgr[window], comp, band)
+        cut = _grabcut(cv2.cvtColor(rgb[window], cv2.COLOR_RGB2BGR), comp, band)
         if (cut & strong[window]).any() and geo.area[window][cut].sum() >= floor:
             out[window] |= cut
         elif _sure(comp & strong[window], geo, window, cfg.sure_sigmas):

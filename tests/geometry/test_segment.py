@@ -121,3 +121,21 @@ def test_geometry_config_is_validated():
         GeometryConfig(anomaly_threshold=1.0, weak_threshold=2.0)
     with pytest.raises(ConfigError, match="anomaly_threshold"):
         GeometryConfig(anomaly_threshold=0.0)
+
+
+def test_the_road_hull_from_row_extremes_is_the_hull_of_every_pixel():
+    # reference: OpenCV's hull of all the mask's pixels, filled
+    import cv2
+
+    from edge.geometry.segment import _convex_hull
+
+    rng = np.random.default_rng(3)
+    for density in (0.002, 0.05, 0.6):
+        for _ in range(40):
+            h, w = (int(v) for v in rng.integers(1, 50, 2))
+            mask = rng.random((h, w)) < density
+            want = np.zeros((h, w), np.uint8)
+            points = cv2.findNonZero(mask.view(np.uint8))
+            if points is not None and len(points) >= 3:
+                cv2.fillConvexPoly(want, cv2.convexHull(points), 1)
+            np.testing.assert_array_equal(_convex_hull(mask), want.view(bool))
