@@ -21,11 +21,14 @@ __all__ = [
     "OUTPUT_NAMES",
     "RGB",
     "SECOND",
+    "OUTLINES",
     "ModelMetadata",
+    "decision_outline",
     "decision_point",
     "logits_of",
     "model_feed",
     "parse_decision",
+    "parse_outline",
 ]
 
 #: The network's tensor names (BRIEF §9): inputs ``rgb`` (N, 3, H, W) and ``second``
@@ -105,14 +108,24 @@ class ModelMetadata:
             InputError: the key is not a probability in (0, 1), or the model has no
                 anomaly class.
         """
-        value = self.extra.get("anomaly_prob")
+        return self._threshold("anomaly_prob")
+
+    @property
+    def outline_point(self) -> tuple[int, float] | None:
+        """``(anomaly class index, threshold)`` of the optional key ``outline_prob``
+        (:attr:`edge.model_config.ModelConfig.outline_prob`: the operating point with
+        the colour outline), None without it. Raises as :attr:`operating_point`."""
+        return self._threshold("outline_prob")
+
+    def _threshold(self, key: str) -> tuple[int, float] | None:
+        value = self.extra.get(key)
         if value is None:
             return None
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
-            raise InputError(f"the model's metadata anomaly_prob={value!r} is not a "
+            raise InputError(f"the model's metadata {key}={value!r} is not a "
                              f"probability in (0, 1); re-export the model with edge-export")
         if self.anomaly_index is None:
-            raise InputError(f"the model's metadata has anomaly_prob but no anomaly class "
+            raise InputError(f"the model's metadata has {key} but no anomaly class "
                              f"({', '.join(self.class_names)}); re-export it with edge-export")
         return self.anomaly_index, float(value)
 
@@ -182,8 +195,9 @@ class ModelMetadata:
 
         mean, std = resolved_second_norm(cfg)
         extra = dict(extra or {})
-        if cfg.anomaly_prob is not None:
-            extra["anomaly_prob"] = float(cfg.anomaly_prob)
+        for key in ("anomaly_prob", "outline_prob"):
+            if getattr(cfg, key, None) is not None:
+                extra[key] = float(getattr(cfg, key))
         return cls(
             setup=cfg.setup, depth=cfg.depth, second_modality=cfg.second_modality,
             second_channels=cfg.second_channels, input_height=cfg.input_height,
@@ -235,6 +249,47 @@ def decision_point(meta: ModelMetadata, decision: Any = "model") -> tuple[int, f
         raise ConfigError(f"decision: {decision!r} needs an anomaly class; the model has "
                           f"{', '.join(meta.class_names)}")
     return meta.anomaly_index, float(choice)
+
+
+#: How a model's anomaly outlines are drawn (``--set outline=``): ``model`` (by colour
+#: where the model has ``outline_prob``), ``colour`` (always), ``none`` (never).
+OUTLINES = ("model", "colour", "none")
+
+
+def parse_outline(outline: Any) -> str:
+    """One of :data:`OUTLINES` (from its text); ConfigError naming them otherwise."""
+    from edge.errors import ConfigError
+
+    text = str(outline).strip().lower()
+    if text not in OUTLINES:
+        raise ConfigError(f"outline: {outline!r} is not one of {', '.join(OUTLINES)}")
+    return text
+
+
+def decision_outline(meta: ModelMetadata, decision: Any = "model", outline: Any = "model"
+                     ) -> tuple[tuple[int, float] | None, bool]:
+    """The operating point a consumer applies and whether it cuts the anomalies' outlines
+    by colour (:func:`edge.postprocess.colour_outline`).
+
+    ``outline``: ``model`` cuts where the model has ``outline_prob``, ``colour``
+    always, ``none`` never. With the cut and ``decision=model`` the point is the
+    model's ``outline_prob`` (its ``anomaly_prob`` without one); otherwise it is
+    :func:`decision_point`'s.
+
+    Raises:
+        ConfigError: an unknown ``decision`` or ``outline``, or a cut for a model with
+            no anomaly class.
+    """
+    from edge.errors import ConfigError
+
+    choice = parse_outline(outline)
+    cut = meta.outline_point is not None if choice == "model" else choice == "colour"
+    if cut and meta.anomaly_index is None:
+        raise ConfigError(f"outline=colour cuts anomalies; the model has "
+                          f"{', '.join(meta.class_names)}")
+    if cut and parse_decision(decision) == "model" and meta.outline_point is not None:
+        return meta.outline_point, True
+    return decision_point(meta, decision), cut
 
 
 def model_feed(rgb: Any, second: Any) -> dict[str, Any]:

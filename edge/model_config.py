@@ -77,6 +77,12 @@ class ModelConfig:
             (:func:`edge.postprocess.class_map`); None = plain argmax. Set by
             ``edge-train --set operating_point=true`` from the validation labels,
             or by hand (``--set anomaly_prob=0.8``); carried into the metadata.
+        outline_prob: the operating point with the colour outline
+            (:func:`edge.postprocess.colour_outline`): where a model has one,
+            edge-run and edge-eval cut its anomalies by colour at this
+            threshold (``--set outline=none`` for the plain decision at
+            ``anomaly_prob``). Set by ``edge-train --set operating_point=true
+            --set outline_point=true``, or by hand; carried into the metadata.
     """
 
     setup: str = "A"
@@ -104,6 +110,7 @@ class ModelConfig:
     second_mean: tuple[float, ...] = ()
     second_std: tuple[float, ...] = ()
     anomaly_prob: float | None = None
+    outline_prob: float | None = None
 
     def __post_init__(self) -> None:
         _validate_model(self)
@@ -205,14 +212,17 @@ def _validate_model(cfg: ModelConfig) -> None:
                               f"{min(chans[p - 1] for p in cfg.fusion_points)} or 0")
     if cfg.da_alpha <= 0:
         raise ConfigError(f"da_alpha: must be > 0, got {cfg.da_alpha}")
-    if cfg.anomaly_prob is not None:
-        if not 0 < cfg.anomaly_prob < 1:
-            raise ConfigError(f"anomaly_prob: the anomaly probability threshold must be in "
-                              f"(0, 1), e.g. 0.8, or null for argmax; got {cfg.anomaly_prob}")
+    for key in ("anomaly_prob", "outline_prob"):
+        value = getattr(cfg, key)
+        if value is None:
+            continue
+        if not 0 < value < 1:
+            raise ConfigError(f"{key}: the anomaly probability threshold must be in "
+                              f"(0, 1), e.g. 0.8, or null for argmax; got {value}")
         from edge.metrics.segmentation import benchmark_class_indices
 
         if "anomaly" not in benchmark_class_indices(cfg.class_names):
-            raise ConfigError(f"anomaly_prob: the model has no anomaly class "
+            raise ConfigError(f"{key}: the model has no anomaly class "
                               f"({', '.join(cfg.class_names)}); leave it null")
 
 

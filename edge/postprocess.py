@@ -13,12 +13,19 @@ from typing import Any
 import cv2
 import numpy as np
 
-__all__ = ["CLASS_COLOURS", "MASK_FILL", "class_map", "full_frame", "overlay", "softmax",
-           "to_source_resolution"]
+__all__ = ["CLASS_COLOURS", "MASK_FILL", "OUTLINE_BAND", "class_map", "colour_outline",
+           "full_frame", "overlay", "softmax", "to_source_resolution"]
 
 #: What ``full_frame`` puts outside a reader's crop: background in ``edge-run``'s
 #: masks, 255 (ignore) in the label folders ``edge-label`` writes.
 MASK_FILL = {"masks": 0, "labels": 255}
+
+#: Pixels of the network's input grid an anomaly may grow by in :func:`colour_outline`
+#: (scaled to the frame's width; the cut may take off any of its pixels). The geometry mode's
+#: ``colour_band`` (half a 9-pixel matching window); measured on the self-supervised
+#: bench's drives (320 x 240 frames, networks at 256 x 192): the ring of 5 source
+#: pixels it gives scored 0.715-0.720 anomaly IoU against 0.702-0.709 with 4.
+OUTLINE_BAND = 4
 
 #: RGB colours of the GMRP classes in overlays: background (unchanged), drivable, anomaly.
 CLASS_COLOURS: dict[int, tuple[int, int, int]] = {1: (0, 200, 70), 2: (230, 30, 30)}
@@ -71,6 +78,49 @@ def class_map(probs: np.ndarray, operating_point: tuple[int, float] | None = Non
     if operating_point is not None:
         ids[probs[skip] >= np.float32(operating_point[1])] = skip
     return ids
+
+
+def colour_outline(classes: np.ndarray, probs: np.ndarray, rgb: np.ndarray, anomaly: int,
+                   input_width: int) -> np.ndarray:
+    """A model's class map with each anomaly component's outline taken from the colour image.
+
+    A network's anomaly probability is smooth across an object's edge (its
+    output grid is coarser than the frame's, and no label bounds the outline
+    the self-supervised labels leave at 255), so its anomalies come out as
+    blobs fatter than the objects. Each anomaly component is cut by GrabCut
+    (:func:`edge.geometry.colour.cut_by_colour`: the geometry mode's rule 6
+    without its geometric tests): the cut may take off any of its pixels and
+    add those of a ring of :data:`OUTLINE_BAND` input pixels scaled to the
+    frame; pixels it takes off get the most probable other class. On the
+    self-supervised bench's 48 held-out drive frames (``tools/bench_selfsup.py``,
+    each model at the threshold ``edge-train --set outline_point=true`` chose on
+    held-out drives) it took the model trained on ground truth from 0.676 to
+    0.804 anomaly IoU (precision 0.82 -> 0.97) and the one trained on geometry
+    and weak labels from 0.571 to 0.671 (0.81 -> 0.98).
+
+    Args:
+        classes: (H, W) uint8 class ids (:func:`class_map`).
+        probs: (K, H, W) float class probabilities at the same size.
+        rgb: (H, W, 3) uint8 RGB frame.
+        anomaly: the anomaly class's index.
+        input_width: the network's input width, pixels (scales the band).
+
+    Returns:
+        (H, W) uint8 class ids.
+    """
+    from edge.geometry.colour import cut_by_colour
+
+    mask = classes == anomaly
+    if not mask.any():
+        return classes
+    band = max(1, int(round(OUTLINE_BAND * classes.shape[1] / max(1, input_width))))
+    cut = cut_by_colour(rgb, mask, band)
+    out = classes.copy()
+    off = mask & ~cut
+    if off.any():
+        out[off] = class_map(probs, (anomaly, 2.0))[off]  # a threshold no p reaches
+    out[cut] = anomaly
+    return out
 
 
 def full_frame(mask: np.ndarray, crop: Any, fill: int) -> np.ndarray:

@@ -70,3 +70,28 @@ def test_the_operating_point_travels_from_the_config_through_onnx_props():
                                 "class_names": ["background", "road"]})
     with pytest.raises(InputError, match="anomaly_prob=2 is not a probability"):
         _ = ModelMetadata.from_props({**meta.to_props(), "anomaly_prob": "2"}).operating_point
+
+
+def test_the_outline_point_travels_and_decides_where_outlines_are_cut_by_colour():
+    from edge.errors import ConfigError
+    from edge.metadata import decision_outline
+
+    both = ModelMetadata.from_props(_meta(anomaly_prob=0.7, outline_prob=0.6).to_props())
+    plain = _meta(anomaly_prob=0.7)
+    assert both.outline_point == (2, 0.6) and plain.outline_point is None
+    # outline=model: the cut where the model was tuned for it, at its own threshold
+    assert decision_outline(both) == ((2, 0.6), True)
+    assert decision_outline(plain) == ((2, 0.7), False)
+    assert decision_outline(both, outline="none") == ((2, 0.7), False)
+    assert decision_outline(plain, outline="colour") == ((2, 0.7), True)
+    assert decision_outline(both, "0.5") == ((2, 0.5), True)
+    assert decision_outline(both, "argmax") == (None, True)
+    with pytest.raises(ConfigError, match="outline: 'crf' is not one of model, colour, none"):
+        decision_outline(both, outline="crf")
+    two = ModelMetadata.from_config(load_model_config("E", {
+        "num_classes": 2, "class_names": ["background", "road"]}), form="custom", op_version=1)
+    with pytest.raises(ConfigError, match="outline=colour cuts anomalies"):
+        decision_outline(two, outline="colour")
+    assert decision_outline(two) == (None, False)
+    with pytest.raises(ConfigError, match="outline_prob: the anomaly probability threshold"):
+        load_model_config("E", {"outline_prob": 0.0})

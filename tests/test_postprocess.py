@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from edge.postprocess import CLASS_COLOURS, class_map, overlay, softmax, to_source_resolution
+from edge.postprocess import (
+    CLASS_COLOURS,
+    class_map,
+    colour_outline,
+    overlay,
+    softmax,
+    to_source_resolution,
+)
 
 
 def test_softmax_matches_the_definition_and_is_stable():
@@ -77,3 +84,51 @@ def test_class_map_at_an_operating_point_is_the_threshold_then_the_argmax_of_the
     swapped = probs[[2, 0, 1]]
     np.testing.assert_array_equal(class_map(swapped, (0, 0.4)),
                                   np.where(probs[2] >= 0.4, 0, np.where(probs[1] > probs[0], 2, 1)))
+
+
+def _blob_scene(halo: int, width: int = 96):
+    """A red square on a noisy grey road, and a model's map whose anomaly is the square
+    grown by ``halo`` pixels (a network's fat blob; < 0: shrunk): (rgb, classes, probs,
+    square)."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    h, w = 72, width
+    rgb = np.clip(rng.normal(120, 6, (h, w, 3)), 0, 255).astype(np.uint8)
+    square = np.zeros((h, w), bool)
+    square[28:46, 40:58] = True
+    rgb[square] = (200, 40, 30)
+    grow = cv2.dilate if halo >= 0 else cv2.erode
+    blob = grow(square.view(np.uint8), np.ones((2 * abs(halo) + 1,) * 2, np.uint8)) > 0
+    probs = np.where(blob, [[[0.05]], [[0.15]], [[0.8]]], [[[0.1]], [[0.85]], [[0.05]]])
+    probs = probs.astype(np.float32)
+    return rgb, class_map(probs, (2, 0.5)), probs, square
+
+
+def _iou(a, b):
+    return (a & b).sum() / (a | b).sum()
+
+
+def test_the_colour_outline_cuts_a_fat_blob_back_to_the_object():
+    rgb, classes, probs, square = _blob_scene(halo=3)
+    assert _iou(classes == 2, square) < 0.65
+    out = colour_outline(classes, probs, rgb, 2, input_width=96)   # band 4 px
+    assert _iou(out == 2, square) > 0.95
+    # what the cut took off gets the most probable other class; the rest is untouched
+    off = (classes == 2) & (out != 2)
+    assert off.sum() > 200 and (out[off] == 1).all()
+    assert (out[classes != 2] == classes[classes != 2]).all()
+    # no anomaly: the map as it was
+    road = np.ones_like(classes)
+    np.testing.assert_array_equal(colour_outline(road, probs, rgb, 2, 96), road)
+
+
+def test_the_outline_band_scales_with_the_frame_over_the_network_input():
+    # the cut may take off any pixel of a blob but add only a band around it: a blob
+    # 6 px inside the object grows back to it with the band of a frame twice the
+    # network's width (8 px), not with 4
+    rgb, classes, probs, square = _blob_scene(halo=-6)
+    same = colour_outline(classes, probs, rgb, 2, input_width=96) == 2
+    twice = colour_outline(classes, probs, rgb, 2, input_width=48) == 2
+    assert _iou(twice, square) > 0.95 > _iou(same, square)
+    assert not (same & ~square).any()

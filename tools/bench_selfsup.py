@@ -18,6 +18,19 @@ more drives, the label model on their geometry labels only, and is scored at it
 and at argmax. With ``--weak-weight W`` (default 0.2) a third model is the label
 model trained with ``edge-label``'s weak labels too (``--set weak_weight=W``).
 
+The colour outline (2026-12-24, an AVX2-only EPYC, the defaults, 52 min beside other
+jobs; ``--no-outline`` skips it): every model trained with ``outline_point`` too, so it
+carries the threshold of its best anomaly IoU with its anomalies cut from the image by colour
+(:func:`edge.postprocess.colour_outline`), chosen on the validation drives (the label
+models on their geometry labels); the same data and, to the digit, the same models as the
+run below. Plain -> outline, every pixel: the ground-truth model 0.676 -> 0.804 (p >= 0.55,
+precision 0.967); with weak labels 0.571 -> 0.671 (p >= 0.90, precision 0.979), on the
+labels' pixels 0.692 -> 0.753; without them 0.507 -> 0.671. Still under the geometry mode
+(0.686) and its labels (0.772): the threshold chosen on geometry labels (0.90) counts every
+anomaly the network finds beyond them as false; at 0.75 the same model scores 0.718 / 0.800
+(a scratch sweep over ``--work``). At 256 x 320 (the earlier run's weak-label model, the
+same sweep) the chosen 0.90 gives 0.673 / 0.754.
+
 The geometry's seeds beyond the sure range (``geometry.far_seeds``, 2026-12-24, an
 AVX2-only EPYC, the defaults, 33 min; before: ``--pipeline-set geometry.far_seeds=false``):
 the geometry mode 0.686 on every pixel (0.594), its labels 0.772 on their 88 % (0.736);
@@ -145,7 +158,7 @@ single scenes of ``--seeds`` (default 200-239, held out). ``--pipeline-set KEY=V
 (edge-run's ``--set`` keys) changes every geometry run of the bench: the labels, the
 mode, the real frames and the seeds.
 
-    python tools/bench_selfsup.py                # 31 min on 2 cores, ~4 GB in the temp dir
+    python tools/bench_selfsup.py                # 45-50 min on 2 cores, ~4 GB in the temp dir
     python tools/bench_selfsup.py --train-frames 192 --drives 8 --epochs 24  # 8 min, weaker
     python tools/bench_selfsup.py --skip-synthetic --baseline-masks runs/before/masks
     python tools/bench_selfsup.py --pipeline-set geometry.far_seeds=false  # the rule before
@@ -255,32 +268,39 @@ def _train(data: list[Path], out: Path, args: argparse.Namespace,
     overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": args.epochs,
                  "input_height": args.input[0], "input_width": args.input[1],
                  "val_fraction": 0.0, "cache_dir": str(out.parent / "cache"),
-                 "operating_point": bool(val), "weak_weight": weak_weight,
+                 "operating_point": bool(val), "outline_point": bool(val) and args.outline,
+                 "weak_weight": weak_weight,
                  **parse_set_args(args.overrides)}
     result = train(SMOKE_RECIPE.setup, data, val_data=val or None, out_dir=out,
                    overrides=overrides, device=args.device, progress=False)
     return result.last
 
 
-def _model_scores(checkpoint: Path, data: list[Path], device: str, decision: str = "model"
-                  ) -> tuple[float, float, float]:
+def _model_scores(checkpoint: Path, data: list[Path], device: str, decision: str = "model",
+                  outline: str = "model") -> tuple[float, float, float]:
     """(drivable IoU, anomaly IoU, anomaly precision), 0..1, every labelled pixel of the
-    folders ``data``; ``decision``: ``model`` (its operating point) or ``argmax``."""
+    folders ``data``; ``decision``: ``model`` (its operating point) or ``argmax``;
+    ``outline``: ``model`` (the colour outline where the model has its threshold) or
+    ``none``."""
     from edge.evaluation import EvalConfig, evaluate
 
-    config = EvalConfig(resolution="source", batch=8, device=device, decision=decision)
+    config = EvalConfig(resolution="source", batch=8, device=device, decision=decision,
+                        outline=outline)
     m = evaluate(checkpoint, _frames(data), config=config, dataset_name="test").metrics
     c = m["classes"]
     return (c["drivable"]["iou"] / 100.0, c["anomaly"]["iou"] / 100.0,
             c["anomaly"]["precision"] / 100.0)
 
 
-def _point(checkpoint: Path) -> str:
-    """The checkpoint's operating point, for the table's note."""
+def _point(checkpoint: Path, outline: bool = False) -> str:
+    """The checkpoint's operating point (with ``outline``: the colour outline's), for the
+    table's note."""
     from edge.models import read_checkpoint
 
-    t = read_checkpoint(checkpoint)["config"].get("anomaly_prob")
-    return "argmax" if t is None else f"anomaly where p >= {t:.3f}"
+    config = read_checkpoint(checkpoint)["config"]
+    t = config.get("outline_prob") if outline else config.get("anomaly_prob")
+    return "argmax" if t is None else (f"anomaly where p >= {t:.3f}"
+                                       + (", colour outline" if outline else ""))
 
 
 def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, float, float, str]]:
@@ -336,20 +356,25 @@ def synthetic(args: argparse.Namespace, work: Path) -> list[tuple[str, float, fl
         weak = _train(train_geo, work / "run_weak", args, val_geo, args.weak_weight)
         label_models.append((f"model trained on geometry and weak labels (weak_weight "
                              f"{args.weak_weight:g})", weak, time.perf_counter() - t0))
-    decisions = ("model", "argmax") if val_drives else ("model",)
+    # (decision, outline, colour outline shown): the colour outline at its own threshold,
+    # the plain operating point, argmax
+    decisions = [("model", "none", False), ("argmax", "none", False)] if val_drives \
+        else [("model", "none", False)]
+    if val_drives and args.outline:
+        decisions.insert(0, ("model", "model", True))
     for name, ckpt, seconds in label_models:
-        for decision in decisions:
-            how = _point(ckpt) if decision == "model" else "argmax"
+        for decision, outline, shown in decisions:
+            how = _point(ckpt, shown) if decision == "model" else "argmax"
             rows.append((f"{name} ({how})", *_model_scores(ckpt, test_eval, args.device,
-                                                           decision),
+                                                           decision, outline),
                          f"no ground truth; {seconds:.0f} s"))
             rows.append(("the same model, the labels' labelled pixels",
-                         *_model_scores(ckpt, test_labelled, args.device, decision),
+                         *_model_scores(ckpt, test_labelled, args.device, decision, outline),
                          "the pixels of the labels' row"))
-    for decision in decisions:
-        how = _point(b) if decision == "model" else "argmax"
+    for decision, outline, shown in decisions:
+        how = _point(b, shown) if decision == "model" else "argmax"
         rows.append((f"model trained on ground truth ({how})",
-                     *_model_scores(b, test_eval, args.device, decision),
+                     *_model_scores(b, test_eval, args.device, decision, outline),
                      f"same inputs and budget; {t_b:.0f} s"))
     print(f"(labelling {args.train_frames + args.test_frames} frames: {t_label:.1f} s)")
     return rows
@@ -434,6 +459,8 @@ def main() -> None:
     p.add_argument("--weak-weight", type=float, default=0.2,
                    help="also train the label model with edge-label's weak labels at this "
                         "weight (edge-train --set weak_weight=); 0: not")
+    p.add_argument("--no-outline", dest="outline", action="store_false",
+                   help="no colour outline threshold (edge-train outline_point) or rows")
     p.add_argument("--threads", type=int, default=2, help="torch threads (1 on a loaded machine)")
     p.add_argument("--device", default="cpu",
                    help="torch device of training and evaluation (cpu, cuda: a budget of "

@@ -18,8 +18,10 @@ runs with ONNX Runtime only (no torch needed); a .pt checkpoint runs in torch.
 --set keys: batch, threads, device, providers, fp16, engine_cache, timing_cache, int8_table,
 device_id, bins, resolution (auto|network|source),
 overlays, kitti_bev, delta, roll, second_modality, limit, frame_list, decision (model: the
-model's operating point, argmax without one | argmax | an anomaly probability, 0.8).
-metrics.json records the decision and each class's best_threshold (IoU, threshold).
+model's operating point, argmax without one | argmax | an anomaly probability, 0.8),
+outline (model: anomaly outlines cut by colour where the model carries outline_prob, at
+that threshold | colour | none). metrics.json records the decision, the outline and each
+class's best_threshold (IoU, threshold).
 
 examples:
   edge-eval --model runs/e/best.pt --data data/gmrp_test --out eval/e_torch
@@ -27,6 +29,7 @@ examples:
   edge-eval --model e.onnx --data data/kitti_road --layout kitti --out eval/kitti
   edge-eval --model e.onnx --data data/gmrp --set limit=50 --set resolution=source
   edge-eval --model selfsup.onnx --data labels/drive9 --set decision=argmax
+  edge-eval --model selfsup.onnx --data labels/drive9 --set outline=none  # no colour cut
   edge-eval --data data/gmrp --cv                  # road c_v of every modality, no model
   edge-eval --model e.onnx --data data/gmrp_test --providers tensorrt --fp16 --engine-cache ~/trt
 """

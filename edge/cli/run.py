@@ -52,6 +52,8 @@ examples:
   edge-run --images /data/gmrp --model e.onnx --out runs/gmrp --save-masks
   edge-run --images /data/gmrp --model selfsup.onnx --set decision=argmax --out runs/am
                      # argmax instead of the model's operating point (edge-train)
+  edge-run --images /data/gmrp --model selfsup.onnx --set outline=none --out runs/plain
+                     # no colour outline of the anomalies (edge-train outline_point)
   edge-run --images kitti_road --set stereo.num_disparities=128 --out runs/kitti
   edge-run --demo --set geometry.anomaly_threshold=1.5 --set dt.delta=30 --out runs/t
   edge-run --camera 0 --rig rig.yaml --model e.onnx --set stereo.downscale=2 --out runs/c
@@ -125,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override (repeatable): stereo.<field>, geometry.<field>, dt.<field>, "
                         "disparity, roll, threads, geometry_threads, geometry_nice, decision "
                         "(model | argmax | an anomaly probability: how a model's pixels get "
-                        "their class)")
+                        "their class), outline (model | colour | none: anomaly outlines cut "
+                        "by colour)")
     p.add_argument("--providers", help="ONNX Runtime providers, comma-separated (cpu,cuda,...)")
     p.add_argument("--threads", type=int, help="ONNX Runtime intra-op threads")
     add_provider_arguments(p)

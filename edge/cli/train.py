@@ -22,7 +22,9 @@ warmup_steps, optimizer, epochs, batch_size, crop, flip, class_weights, freeze_b
 head_bias, val_fraction, train_list, val_list, cache, delta, roll, log_every,
 operating_point ...). operating_point=true saves with the weights the anomaly probability
 threshold of the best validation anomaly IoU (ModelConfig anomaly_prob), which
-edge-export, edge-eval and edge-run apply instead of argmax.
+edge-export, edge-eval and edge-run apply instead of argmax; outline_point=true with it
+also saves the threshold of the best IoU with the anomalies' outlines cut by colour
+(outline_prob), where edge-eval and edge-run then cut them.
 
 examples:
   edge-train --setup E --data data/gmrp_train --val-data data/gmrp_val --out runs/e \\
@@ -31,7 +33,8 @@ examples:
       --init-checkpoint RTFNet_50.pth
   edge-train --resume runs/e/last.pt --epochs 150          # continue to epoch 150
   edge-train --setup E --data labels/drive1 --data labels/drive2 --data labels/drive3 \\
-      --val-data labels/drive4 --set operating_point=true --out runs/selfsup  # drives
+      --val-data labels/drive4 --set operating_point=true --set outline_point=true \\
+      --set weak_weight=0.2 --out runs/selfsup                            # drives
   edge-train --setup E --set depth=18 --set input_height=64 --set input_width=96 \\
       --data out/synth --set val_fraction=0.2 --epochs 5 --out runs/tiny
   torchrun --standalone --nproc_per_node=4 --no-python edge-train --setup E \\

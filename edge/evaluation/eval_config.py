@@ -10,7 +10,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from edge.errors import ConfigError
-from edge.metadata import parse_decision
+from edge.metadata import parse_decision, parse_outline
 from edge.overrides import apply_overrides
 
 __all__ = ["RESOLUTIONS", "EvalConfig", "load_eval_config"]
@@ -52,6 +52,10 @@ class EvalConfig:
             ``model`` (the model's operating point, argmax without one), ``argmax``,
             or an anomaly probability threshold (``0.8``). Curves and AP do not
             depend on it.
+        outline: how a model's anomaly outlines are drawn
+            (:func:`edge.metadata.decision_outline`): ``model`` (cut by colour
+            where the model has an ``outline_prob``, at it), ``colour``, ``none``.
+            The curves and AP stay those of the probabilities.
     """
 
     batch: int = 1
@@ -73,6 +77,7 @@ class EvalConfig:
     limit: int = 0
     frame_list: str = ""
     decision: str = "model"
+    outline: str = "model"
 
     def __post_init__(self) -> None:
         if self.batch < 1:
@@ -88,6 +93,7 @@ class EvalConfig:
         if self.delta < 0:
             raise ConfigError(f"delta: must be >= 0 pixels, got {self.delta}")
         parse_decision(self.decision)
+        parse_outline(self.outline)
 
 
 def provider_options(cfg: EvalConfig) -> dict[str, Any]:

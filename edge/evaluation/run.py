@@ -26,12 +26,12 @@ from edge.evaluation.eval_config import EvalConfig, provider_options
 from edge.evaluation.report import plot_pr_curves, write_overlay
 from edge.evaluation.runners import describe_runner, fixed_batch, load_runner
 from edge.io import write_json_atomic, write_text_atomic
-from edge.metadata import RGB, SECOND, ModelMetadata, decision_point, logits_of, model_feed
+from edge.metadata import RGB, SECOND, ModelMetadata, decision_outline, logits_of, model_feed
 from edge.metrics import KittiRoadMetrics, SegmentationMetrics, format_metrics_table
 from edge.metrics.segmentation import benchmark_class_indices
 from edge.overrides import config_to_dict
-from edge.postprocess import class_map, softmax, to_source_resolution
-from edge.preprocess import InputBundle, frame_inputs
+from edge.postprocess import class_map, colour_outline, softmax, to_source_resolution
+from edge.preprocess import InputBundle, frame_inputs, resize_image
 from edge.runtime.protocol import Runner
 
 __all__ = ["EvalResult", "evaluate", "format_kitti_table", "select_frames"]
@@ -123,6 +123,7 @@ class _Tally:
     """
 
     seg: SegmentationMetrics
+    outline: tuple[int, int] | None  # (anomaly index, input width) of the colour outline
     kitti: KittiRoadMetrics | None
     road_index: int | None
     resolution: str
@@ -138,15 +139,31 @@ class _Tally:
         full = to_source_resolution(probs, *frame.shape) \
             if self.resolution == "source" or self.kitti is not None or overlay else None
         if self.resolution == "network":
-            self.seg.update(probs, bundle.label)
+            self.seg.update(probs, bundle.label, self._classes(probs, frame.rgb))
         else:
-            self.seg.update(full, frame.label)
+            self.seg.update(full, frame.label, self._classes(full, frame.rgb))
         if self.kitti is not None and self.road_index is not None:
             calib = frames.calib(frame.name) if self.kitti.bev else None
             self.kitti.update(full[self.road_index], frame.label, calib)
         if overlay:
             self.pending.append((self.overlay_dir / f"{frame.name}.png", frame.rgb,
-                                 class_map(full, self.seg.operating_point), frame.label))
+                                 self._decide(full, frame.rgb), frame.label))
+
+    def _decide(self, probs: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+        """(H, W) class ids of (K, H, W) probabilities: the operating point, then the
+        colour outline when on (``rgb`` resized to the probabilities' grid)."""
+        classes = class_map(probs, self.seg.operating_point)
+        if self.outline is None:
+            return classes
+        h, w = probs.shape[1:]
+        if rgb.shape[:2] != (h, w):
+            rgb = resize_image(rgb, h, w)
+        return colour_outline(classes, probs, rgb, *self.outline)
+
+    def _classes(self, probs: np.ndarray, rgb: np.ndarray) -> np.ndarray | None:
+        """The outline's class ids for the metrics; None (the metrics' own decision)
+        without it."""
+        return None if self.outline is None else self._decide(probs, rgb)
 
     def write_overlays(self) -> None:
         """Write the overlays kept by :meth:`add` (after the last frame)."""
@@ -261,9 +278,10 @@ def evaluate(model: str | os.PathLike[str] | Runner,
         resolution = cfg.resolution if cfg.resolution != "auto" else (
             "source" if chosen_layout == "kitti" else "network")
         options = kernels.DTOptions(delta=cfg.delta)
-        point = decision_point(meta, cfg.decision)
+        point, cut = decision_outline(meta, cfg.decision, cfg.outline)
         tally = _Tally(SegmentationMetrics(meta.class_names, bins=cfg.bins,
                                            operating_point=point),
+                       (meta.anomaly_index, meta.input_width) if cut else None,
                        KittiRoadMetrics(bev=cfg.kitti_bev) if chosen_layout == "kitti" else None,
                        benchmark_class_indices(meta.class_names).get("drivable"), resolution,
                        out / "overlays" if out is not None else None, cfg.overlays)
@@ -276,13 +294,15 @@ def evaluate(model: str | os.PathLike[str] | Runner,
     extra: dict[str, Any] = {"frames": len(indices), "layout": chosen_layout,
                              "model": described, "second_modality": meta.second_modality,
                              "input_size": [meta.input_height, meta.input_width],
-                             "resolution": resolution, "delta": cfg.delta}
+                             "resolution": resolution, "delta": cfg.delta,
+                             "outline": "colour" if cut else "none"}
     if tally.kitti is not None:
         extra["kitti"] = {view: {k: _pct(v) for k, v in s.items()}
                           for view, s in tally.kitti.result().items()}
     metrics = result.to_json(setup=meta.setup, dataset=name, **extra)
-    decided = "argmax" if point is None else \
-        f"{meta.class_names[point[0]]} where p >= {point[1]:g}"
+    decided = ("argmax" if point is None else
+               f"{meta.class_names[point[0]]} where p >= {point[1]:g}") + \
+        (", outlines cut by colour" if cut else "")
     title = (f"{meta.setup} ({described['kind']}, {meta.second_modality}) on "
              f"{name}: {len(indices)} frames, {resolution} resolution, {decided}")
     table = format_metrics_table(metrics, title=title)

@@ -13,8 +13,8 @@ image gives its outline:
   (Rother et al. 2004: colour GMMs of object and background, a graph cut
   along colour edges) in its bounding box grown by 3 bands: its pixels
   start as *probably object*, a band around it as *probably background*,
-  the rest of the box as background. The cut may move the outline anywhere
-  inside that band.
+  the rest of the box as background. The cut may take off any of its pixels
+  and add any of the band's.
 - The band is what the geometry cannot place: an obstacle's base, up to
   ``anomaly_sigmas`` noise sigmas above the road, is not told from the road
   by its disparity, and at the road's disparity gain per image row
@@ -57,7 +57,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-__all__ = ["refine_by_colour"]
+__all__ = ["cut_by_colour", "refine_by_colour"]
 
 #: GrabCut iterations: 2 scored as 4 did (within 0.01, rendered scenes and GMRP) at
 #: three quarters of the time (GrabCut costs about 1 us per box pixel at 4).
@@ -89,18 +89,52 @@ def refine_by_colour(rgb: np.ndarray, anomaly: np.ndarray, strong: np.ndarray, g
         x, y, bw, bh = (int(v) for v in stats[k, :4])
         box = (slice(y, y + bh), slice(x, x + bw))
         sigma = float(np.median(geo.sigma_d[box][labels[box] == k]))
-        band = _band(cfg, sigma, slope, max(bw, bh))
-        margin = 3 * band
-        x0, y0 = max(0, x - margin), max(0, y - margin)
-        x1, y1 = min(w, x + bw + margin), min(h, y + bh + margin)
-        window = (slice(y0, y1), slice(x0, x1))
-        comp = labels[window] == k
-        cut = _grabcut(cv2.cvtColor(rgb[window], cv2.COLOR_RGB2BGR), comp, band)
+        window, comp, cut = _cut(rgb, labels, stats, k, _band(cfg, sigma, slope, max(bw, bh)))
         if (cut & strong[window]).any() and geo.area[window][cut].sum() >= floor:
             out[window] |= cut
         elif _sure(comp & strong[window], geo, window, cfg.sure_sigmas):
             out[window] |= comp
     return out
+
+
+def cut_by_colour(rgb: np.ndarray, mask: np.ndarray, band: int) -> np.ndarray:
+    """Each component of ``mask`` cut from its surroundings by colour (the cut of rule 6).
+
+    The outline of a network's anomaly mask (:func:`edge.postprocess.colour_outline`):
+    each component starts as probable object, a ``band``-pixel ring around it as
+    probable background (``band`` capped at the component's bounding box's longer
+    side) and the rest of its box grown by 3 bands as background, as in
+    :func:`refine_by_colour`. Unlike the geometry's components, a component whose cut
+    comes out empty is kept as it is: the network, not the colour, decided it exists.
+
+    Args:
+        rgb: (H, W, 3) uint8 RGB image the mask belongs to.
+        mask: (H, W) bool.
+        band: pixels a component may grow by, >= 1 (the cut may take off any of its own).
+
+    Returns:
+        (H, W) bool.
+    """
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8))
+    out = np.zeros(mask.shape, bool)
+    for k in range(1, n):
+        size = int(max(stats[k, 2], stats[k, 3]))
+        window, comp, cut = _cut(rgb, labels, stats, k, int(max(1, min(band, size))))
+        out[window] |= cut if cut.any() else comp
+    return out
+
+
+def _cut(rgb: np.ndarray, labels: np.ndarray, stats: np.ndarray, k: int, band: int
+         ) -> tuple[tuple[slice, slice], np.ndarray, np.ndarray]:
+    """``(window, component, cut)`` of component ``k`` of ``labels`` (OpenCV's
+    connected components and their ``stats``): its bounding box grown by 3 bands,
+    its mask there and GrabCut's object pixels there (:func:`_grabcut`)."""
+    h, w = labels.shape
+    x, y, bw, bh = (int(v) for v in stats[k, :4])
+    m = 3 * band
+    window = (slice(max(0, y - m), min(h, y + bh + m)), slice(max(0, x - m), min(w, x + bw + m)))
+    comp = labels[window] == k
+    return window, comp, _grabcut(cv2.cvtColor(rgb[window], cv2.COLOR_RGB2BGR), comp, band)
 
 
 def _sure(seeds: np.ndarray, geo: Any, window: tuple[slice, slice], sigmas: float) -> bool:

@@ -151,7 +151,8 @@ class SegmentationMetrics:
         self.indices = benchmark_class_indices(self.class_names)
         self.histograms = {name: ScoreHistogram(bins) for name in self.indices}
 
-    def update(self, probs: np.ndarray, label: np.ndarray) -> None:
+    def update(self, probs: np.ndarray, label: np.ndarray,
+               classes: np.ndarray | None = None) -> None:
         """Add one frame or a batch.
 
         Args:
@@ -159,6 +160,9 @@ class SegmentationMetrics:
                 of the logits; any map with the same argmax gives the same
                 confusion matrix, but AP needs probabilities in [0, 1]).
             label: (H, W) or (N, H, W) integer labels; ``ignore_index`` is void.
+            classes: the predicted class ids, shaped as ``label``, where the
+                decision is more than the operating point (the colour outline,
+                :func:`edge.postprocess.colour_outline`); None: from ``probs``.
 
         Raises:
             ValueError: shapes do not match or labels are out of range.
@@ -173,7 +177,9 @@ class SegmentationMetrics:
         if p.shape[1] != len(self.class_names):
             raise ValueError(f"probs have {p.shape[1]} classes; the metrics were set up for "
                              f"{len(self.class_names)} ({', '.join(self.class_names)})")
-        if self.operating_point is None:
+        if classes is not None:
+            predicted = np.asarray(classes).reshape(lab.shape)
+        elif self.operating_point is None:
             predicted = p.argmax(axis=1)
         else:
             from edge.postprocess import class_map  # OpenCV, only for this decision

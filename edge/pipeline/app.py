@@ -38,7 +38,7 @@ __all__ = ["FLAG_KEYS", "MAX_SIDE", "SOURCE_KINDS", "SourceSpec", "execute", "pa
 log = logging.getLogger("edge.pipeline")
 
 _TOP_KEYS = ("disparity", "roll", "threads", "geometry_threads", "geometry_nice",
-             "probabilities", "decision")
+             "probabilities", "decision", "outline")
 #: edge-run's flags that set a ``--set`` key: keyword of :func:`pipeline_config` -> key.
 FLAG_KEYS = {"stereo": "stereo.method", "disparity": "disparity", "roll": "roll",
              "threads": "threads", "anomaly_threshold": "geometry.anomaly_threshold"}
@@ -75,7 +75,7 @@ def pipeline_config(overrides: Mapping[str, Any] | None = None, *,
     Keys: ``stereo.<field>`` (``StereoConfig``), ``geometry.<field>``
     (``GeometryConfig``), ``dt.<field>`` (``kernels.DTOptions``) and the
     top-level ``disparity``, ``roll``, ``threads``, ``geometry_threads``,
-    ``geometry_nice``, ``probabilities``, ``decision``.
+    ``geometry_nice``, ``probabilities``, ``decision``, ``outline``.
 
     Args:
         overrides: ``--set`` key -> value.

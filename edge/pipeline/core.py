@@ -40,7 +40,7 @@ from edge.geometry.anomaly import Persistence
 from edge.geometry.disparity import DISPARITY_SOURCES, frame_disparity
 from edge.geometry.segment import noise_sensor, segment_geometry
 from edge.geometry.stereo import StereoMatcher
-from edge.metadata import ModelMetadata, decision_point, logits_of
+from edge.metadata import ModelMetadata, decision_outline, logits_of
 from edge.pipeline.model import pipeline_runner
 from edge.pipeline.pipeline_config import (
     GEOMETRY_CLASS_NAMES,
@@ -132,12 +132,14 @@ class Pipeline:
         self.metadata: ModelMetadata | None = None
         self.model_path: str | None = None
         self.decision: tuple[int, float] | None = None
+        self.outline = False
         if model is not None:
             self.runner = pipeline_runner(model, providers=self.config.providers,
                                           threads=self.config.threads,
                                           provider_options=self.config.provider_options)
             self.metadata, self.model_path = self.runner.metadata, str(self.runner.name)
-            self.decision = decision_point(self.metadata, self.config.decision)
+            self.decision, self.outline = decision_outline(self.metadata, self.config.decision,
+                                                           self.config.outline)
         geo = self.config.geometry
         # rule 5 of the geometry mode (sequences): frames reach inference_stage in order
         self.persistence = (Persistence(geo.persist_k, geo.persist_n)
@@ -300,7 +302,8 @@ class Pipeline:
 
         Model mode: the runner's logits, softmax, bilinear upsampling to the
         source resolution, argmax or the model's operating point
-        (``PipelineConfig.decision``). Geometry mode:
+        (``PipelineConfig.decision``), the anomalies' outlines cut by colour
+        where ``PipelineConfig.outline`` says so. Geometry mode:
         :func:`edge.geometry.segment.segment_geometry` on the frame's
         disparity and DT, one-hot probabilities.
 
@@ -309,7 +312,7 @@ class Pipeline:
             camera_reasons: why the camera makes this frame unreliable
                 (``"camera read failures"``), added to the result's reasons.
         """
-        from edge.postprocess import class_map, softmax, to_source_resolution
+        from edge.postprocess import class_map, colour_outline, softmax, to_source_resolution
 
         frame, timings = prepared.frame, dict(prepared.timings_ms)
         t0 = time.perf_counter()
@@ -320,6 +323,9 @@ class Pipeline:
             t1 = time.perf_counter()
             probs = to_source_resolution(softmax(logits[0], axis=0), *frame.shape)
             classes = class_map(probs, self.decision)
+            if self.outline:
+                classes = colour_outline(classes, probs, frame.rgb, self.metadata.anomaly_index,
+                                         self.metadata.input_width)
         else:
             classes = segment_geometry(frame.rgb, prepared.disparity, prepared.dt,
                                        self.config.geometry, intrinsics=frame.intrinsics,
@@ -398,6 +404,7 @@ class Pipeline:
             out["metadata"] = self.metadata.to_dict()
             out["decision"] = "argmax" if self.decision is None else {
                 "class": self.class_names[self.decision[0]], "threshold": self.decision[1]}
+            out["outline"] = "colour" if self.outline else "none"
         if self.rig is not None:
             out["rig"] = {"kind": self.rig.kind, "image_size": list(self.rig.image_size),
                           "baseline": self.rig.baseline, "roll": self.rig.roll}

@@ -15,7 +15,7 @@ from edge.errors import ConfigError
 from edge.geometry.disparity import DISPARITY_SOURCES
 from edge.geometry.segment import GeometryConfig
 from edge.geometry.stereo import StereoConfig
-from edge.metadata import parse_decision
+from edge.metadata import parse_decision, parse_outline
 
 __all__ = [
     "DISPARITY_SOURCES",
@@ -79,6 +79,10 @@ class PipelineConfig:
             (:func:`edge.metadata.decision_point`): ``model`` (the model's
             operating point, argmax without one), ``argmax``, or an anomaly
             probability threshold (``--set decision=0.8``).
+        outline: how a model's anomaly outlines are drawn
+            (:func:`edge.metadata.decision_outline`): ``model`` (cut by colour,
+            :func:`edge.postprocess.colour_outline`, where the model has an
+            ``outline_prob``, at that threshold), ``colour`` (always), ``none``.
     """
 
     stereo: StereoConfig = dataclasses.field(default_factory=StereoConfig)
@@ -93,9 +97,11 @@ class PipelineConfig:
     geometry_nice: int = 0
     probabilities: bool = True
     decision: str = "model"
+    outline: str = "model"
 
     def __post_init__(self) -> None:
         parse_decision(self.decision)
+        parse_outline(self.outline)
         if self.disparity not in DISPARITY_SOURCES:
             raise ConfigError(f"disparity={self.disparity!r} is not one of "
                               f"{', '.join(DISPARITY_SOURCES)}")

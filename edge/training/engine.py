@@ -325,6 +325,9 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
     if cfg.operating_point and loaded.val is None:
         raise ConfigError("operating_point=true chooses the anomaly threshold on validation "
                           "labels; give --val-data DIR or --set val_fraction=0.1")
+    if cfg.outline_point and model_metadata(model_cfg).anomaly_index is None:
+        raise ConfigError(f"outline_point=true cuts anomalies; the model has "
+                          f"{', '.join(model_cfg.class_names)}: leave it false")
     net, optimizer, scheduler = _optimiser(model, cfg, ctx, device)
     weights = torch.tensor(cfg.class_weights, dtype=torch.float32, device=device) \
         if cfg.class_weights else None
@@ -359,18 +362,27 @@ def _train(model_cfg: ModelConfig, cfg: TrainConfig, ctx: DistContext, *, data: 
 def _set_operating_point(model: torch.nn.Module, val_metrics: dict[str, Any]
                          ) -> dict[str, Any] | None:
     """Give the model's config the anomaly threshold of the best validation IoU
-    (``ModelConfig.anomaly_prob``; saved with the checkpoint). A threshold of 0 (every
-    pixel anomaly) or no anomaly in the validation labels keeps the previous one.
+    (``ModelConfig.anomaly_prob``; saved with the checkpoint) and, where validation
+    measured the colour outline (``best_outline``), its own (``outline_prob``). A
+    threshold of 0 (every pixel anomaly) or no anomaly in the validation labels keeps
+    the previous one.
 
     Returns:
-        ``{"iou": percent, "threshold": t}`` chosen, or None.
+        ``{"iou": percent, "threshold": t}`` chosen (with ``"outline"``: the same of
+        the outline), or None.
     """
-    best = val_metrics.get("best_threshold", {}).get("anomaly")
-    if not best or best["threshold"] is None or not 0 < best["threshold"] < 1:
-        return None
     net = getattr(model, "module", model)
-    net.config = dataclasses.replace(net.config, anomaly_prob=float(best["threshold"]))
-    return dict(best)
+    chosen: dict[str, Any] = {}
+    for key, field, best in (("plain", "anomaly_prob",
+                              val_metrics.get("best_threshold", {}).get("anomaly")),
+                             ("outline", "outline_prob", val_metrics.get("best_outline"))):
+        if not best or best["threshold"] is None or not 0 < best["threshold"] < 1:
+            continue
+        net.config = dataclasses.replace(net.config, **{field: float(best["threshold"])})
+        chosen[key] = dict(best)
+    if "plain" not in chosen:
+        return None
+    return {**chosen["plain"], **({"outline": chosen["outline"]} if "outline" in chosen else {})}
 
 
 def _epoch(run: _Run, epoch: int) -> None:
@@ -397,7 +409,8 @@ def _epoch(run: _Run, epoch: int) -> None:
     if run.data.val is not None and ((epoch + 1) % cfg.val_every == 0
                                      or epoch + 1 == cfg.epochs):
         val_metrics = validate(run.net, run.data.val, batch_size=cfg.batch_size,
-                               device=run.device, ctx=ctx, dataset_name=run.val_name)
+                               device=run.device, ctx=ctx, dataset_name=run.val_name,
+                               outline=cfg.outline_point)
         record["val"] = {k: val_metrics[k] for k in ("miou", "mfscore", "map")}
         record["val"]["classes"] = val_metrics["classes"]
         if cfg.operating_point:

@@ -78,6 +78,13 @@ class TrainConfig:
             (:func:`edge.metrics.curves.max_iou`) and save it with the weights
             (``ModelConfig.anomaly_prob``: edge-export, edge-eval and edge-run apply
             it). Needs a validation set. Validation's own metrics stay argmax.
+        outline_point: with ``operating_point``, also choose the threshold of
+            the best validation anomaly IoU with the colour outline
+            (:func:`edge.postprocess.colour_outline`, thresholds
+            :data:`edge.training.validation.OUTLINE_GRID`) and save it
+            (``ModelConfig.outline_prob``: edge-eval and edge-run then cut the
+            model's anomalies by colour at it). Costs a GrabCut per anomaly
+            component, frame and threshold at each validation.
         weak_weight: the loss weight of the weak labels (``edge-label``'s
             ``weak/``: the geometry's class where the labels are 255) relative
             to the labels; 0 = the 255 pixels are ignored (every training
@@ -112,6 +119,7 @@ class TrainConfig:
     save_last: bool = True
     head_bias: float = 0.0
     operating_point: bool = False
+    outline_point: bool = False
     weak_weight: float = 0.0
 
     def __post_init__(self) -> None:
@@ -145,6 +153,9 @@ class TrainConfig:
             raise ConfigError(f"class_weights: must all be > 0, got {list(self.class_weights)}")
         if self.delta < 0:
             raise ConfigError(f"delta: must be >= 0 pixels, got {self.delta}")
+        if self.outline_point and not self.operating_point:
+            raise ConfigError("outline_point: chooses a threshold with the operating point; "
+                              "set operating_point=true too")
         if not 0 <= self.weak_weight <= 1:
             raise ConfigError(f"weak_weight: must be in [0, 1] (a fraction of a label's "
                               f"weight, e.g. 0.2), got {self.weak_weight}")

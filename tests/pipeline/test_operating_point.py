@@ -11,14 +11,14 @@ from edge.data.readers import open_dataset
 from edge.evaluation import EvalConfig, evaluate
 from edge.pipeline import Pipeline
 from edge.pipeline.app import pipeline_config
-from edge.postprocess import class_map
+from edge.postprocess import class_map, colour_outline
 
 
-def _with_point(src, dst, threshold: float):
-    """A copy of an ONNX model whose metadata carries ``anomaly_prob``."""
+def _with_point(src, dst, threshold: float, key: str = "anomaly_prob"):
+    """A copy of an ONNX model whose metadata carries ``anomaly_prob`` (or ``key``)."""
     model = onnx.load(str(src))
     props = {p.key: p.value for p in model.metadata_props}
-    props["anomaly_prob"] = str(threshold)
+    props[key] = str(threshold)
     onnx.helper.set_model_props(model, props)
     onnx.save(model, str(dst))
     return dst
@@ -62,3 +62,24 @@ def test_the_pipeline_decides_at_the_models_point(smoke_model, tmp_path):
     np.testing.assert_array_equal(argmax.classes, argmax.probabilities.argmax(0))
     # a low threshold paints more anomaly than argmax
     assert (got.classes == 2).sum() > (argmax.classes == 2).sum()
+
+
+def test_the_pipeline_cuts_outlines_by_colour_at_the_models_outline_point(smoke_model,
+                                                                          tmp_path):
+    carried = _with_point(_with_point(smoke_model.onnx, tmp_path / "a.onnx", 0.15),
+                          tmp_path / "m.onnx", 0.3, "outline_prob")
+    frame = open_dataset(smoke_model.test_dir)[0]
+    pipe = Pipeline(carried, precompile=False)
+    assert pipe.decision == (2, 0.3) and pipe.outline
+    assert pipe.describe()["outline"] == "colour"                        # run.yaml
+    got = pipe.process_frame(frame)
+    width = pipe.metadata.input_width
+    cut = colour_outline(class_map(got.probabilities, (2, 0.3)), got.probabilities, frame.rgb,
+                         2, width)
+    np.testing.assert_array_equal(got.classes, cut)
+    assert (got.classes != class_map(got.probabilities, (2, 0.3))).any()
+    plain = Pipeline(carried, precompile=False, config=pipeline_config({"outline": "none"}))
+    assert plain.decision == (2, 0.15) and not plain.outline
+    assert plain.describe()["outline"] == "none"
+    out = plain.process_frame(frame)
+    np.testing.assert_array_equal(out.classes, class_map(out.probabilities, (2, 0.15)))

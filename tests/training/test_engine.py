@@ -170,3 +170,39 @@ def test_weak_weight_needs_the_weak_labels_of_edge_label(data, tmp_path):
     with pytest.raises(ConfigError, match="weak_weight"):
         train("E", data[0], out_dir=tmp_path / "run2", overrides={**over, "weak_weight": 2},
               device="cpu", progress=False)
+
+
+def test_outline_point_is_chosen_with_the_colour_outline_and_edge_eval_cuts_at_it(data,
+                                                                                    tmp_path):
+    from edge.errors import ConfigError
+    from edge.training.validation import OUTLINE_GRID
+
+    train_dir, val_dir = data
+    over = {**TINY_TRAIN_MODEL, "batch_size": 3, "cache_dir": str(tmp_path / "cache"),
+            "epochs": 1, "operating_point": True, "outline_point": True, "lr": 0.02}
+    run = train("E", train_dir, val_data=val_dir, out_dir=tmp_path / "run", overrides=over,
+                device="cpu", progress=False)
+    point = run.history[-1]["operating_point"]
+    chosen = point["outline"]
+    last = read_checkpoint(run.last)
+    assert chosen["threshold"] in OUTLINE_GRID
+    assert last["config"]["outline_prob"] == chosen["threshold"]
+    assert last["metadata"]["outline_prob"] == chosen["threshold"]
+    assert last["config"]["anomaly_prob"] == point["threshold"]
+    # edge-eval of the checkpoint on the validation set (its grid, as validation) cuts the
+    # outlines at that threshold by default, with validation's IoU; other thresholds of
+    # the grid score no more
+    cfg = {"batch": 1, "resolution": "network", "overlays": 0}
+    got = evaluate(run.last, val_dir, config=EvalConfig(**cfg)).metrics
+    assert got["outline"] == "colour"
+    assert got["decision"] == {"class": "anomaly", "threshold": chosen["threshold"]}
+    assert got["classes"]["anomaly"]["iou"] == pytest.approx(chosen["iou"], abs=0.01)
+    for t in (0.2, 0.5, 0.8):
+        other = evaluate(run.last, val_dir, config=EvalConfig(
+            **cfg, decision=str(t), outline="colour")).metrics
+        assert other["classes"]["anomaly"]["iou"] <= chosen["iou"] + 0.01
+    plain = evaluate(run.last, val_dir, config=EvalConfig(**cfg, outline="none")).metrics
+    assert plain["outline"] == "none" and plain["decision"]["threshold"] == point["threshold"]
+    with pytest.raises(ConfigError, match="outline_point: chooses a threshold"):
+        train("E", train_dir, val_data=val_dir, out_dir=tmp_path / "x", device="cpu",
+              overrides={**over, "operating_point": False}, progress=False)
