@@ -138,16 +138,19 @@ class _Tally:
         overlay = self.overlay_dir is not None and len(self.pending) < self.overlays
         full = to_source_resolution(probs, *frame.shape) \
             if self.resolution == "source" or self.kitti is not None or overlay else None
+        cut = None   # the outline's class ids at the source resolution, once
         if self.resolution == "network":
             self.seg.update(probs, bundle.label, self._classes(probs, frame.rgb))
         else:
-            self.seg.update(full, frame.label, self._classes(full, frame.rgb))
+            cut = self._classes(full, frame.rgb)
+            self.seg.update(full, frame.label, cut)
         if self.kitti is not None and self.road_index is not None:
             calib = frames.calib(frame.name) if self.kitti.bev else None
             self.kitti.update(full[self.road_index], frame.label, calib)
         if overlay:
             self.pending.append((self.overlay_dir / f"{frame.name}.png", frame.rgb,
-                                 self._decide(full, frame.rgb), frame.label))
+                                 self._decide(full, frame.rgb) if cut is None else cut,
+                                 frame.label))
 
     def _decide(self, probs: np.ndarray, rgb: np.ndarray) -> np.ndarray:
         """(H, W) class ids of (K, H, W) probabilities: the operating point, then the
