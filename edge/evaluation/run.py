@@ -138,18 +138,17 @@ class _Tally:
         overlay = self.overlay_dir is not None and len(self.pending) < self.overlays
         full = to_source_resolution(probs, *frame.shape) \
             if self.resolution == "source" or self.kitti is not None or overlay else None
-        cut = None   # the outline's class ids at the source resolution, once
-        if self.resolution == "network":
-            self.seg.update(probs, bundle.label, self._classes(probs, frame.rgb))
-        else:
-            cut = self._classes(full, frame.rgb)
-            self.seg.update(full, frame.label, cut)
+        grid, label = (probs, bundle.label) if self.resolution == "network" else \
+            (full, frame.label)
+        # the outline's class ids (None: the metrics decide from the probabilities)
+        cut = self._decide(grid, frame.rgb) if self.outline is not None else None
+        self.seg.update(grid, label, cut)
         if self.kitti is not None and self.road_index is not None:
             calib = frames.calib(frame.name) if self.kitti.bev else None
             self.kitti.update(full[self.road_index], frame.label, calib)
         if overlay:
-            self.pending.append((self.overlay_dir / f"{frame.name}.png", frame.rgb,
-                                 self._decide(full, frame.rgb) if cut is None else cut,
+            shown = cut if cut is not None and grid is full else self._decide(full, frame.rgb)
+            self.pending.append((self.overlay_dir / f"{frame.name}.png", frame.rgb, shown,
                                  frame.label))
 
     def _decide(self, probs: np.ndarray, rgb: np.ndarray) -> np.ndarray:
@@ -162,11 +161,6 @@ class _Tally:
         if rgb.shape[:2] != (h, w):
             rgb = resize_image(rgb, h, w)
         return colour_outline(classes, probs, rgb, *self.outline)
-
-    def _classes(self, probs: np.ndarray, rgb: np.ndarray) -> np.ndarray | None:
-        """The outline's class ids for the metrics; None (the metrics' own decision)
-        without it."""
-        return None if self.outline is None else self._decide(probs, rgb)
 
     def write_overlays(self) -> None:
         """Write the overlays kept by :meth:`add` (after the last frame)."""
