@@ -93,10 +93,11 @@ def colour_outline(classes: np.ndarray, probs: np.ndarray, rgb: np.ndarray, anom
     add those of a ring of :data:`OUTLINE_BAND` input pixels scaled to the
     frame; pixels it takes off get the most probable other class. On the
     self-supervised bench's 48 held-out drive frames (``tools/bench_selfsup.py``,
-    each model at the threshold ``edge-train --set outline_point=true`` chose on
-    held-out drives) it took the model trained on ground truth from 0.676 to
-    0.804 anomaly IoU (precision 0.82 -> 0.97) and the one trained on geometry
-    and weak labels from 0.571 to 0.671 (0.81 -> 0.98).
+    each model's ``best.pt`` at the threshold ``edge-train --set
+    outline_point=true`` chose on held-out drives) it took the model trained on
+    ground truth from 0.676 to 0.804 anomaly IoU (precision 0.82 -> 0.97) and the
+    one trained on geometry and weak labels from 0.572 to 0.707 (0.78 -> 0.96),
+    above the geometry mode that labelled its data (0.686).
 
     Args:
         classes: (H, W) uint8 class ids (:func:`class_map`).

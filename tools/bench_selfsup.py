@@ -18,18 +18,31 @@ more drives, the label model on their geometry labels only, and is scored at it
 and at argmax. With ``--weak-weight W`` (default 0.2) a third model is the label
 model trained with ``edge-label``'s weak labels too (``--set weak_weight=W``).
 
+The checkpoint validation chose (2026-12-24, an AVX2-only EPYC): each model is scored as
+``best.pt``, the epoch of the best validation mIoU on the validation drives' labels (the
+recipe's export), not ``last.pt``. Over the kept ``--work`` of the default run (the same
+models): with weak labels epoch 4, the outline at p >= 0.65 0.707 every pixel (precision
+0.964), 0.792 on the labels' pixels: above the geometry mode (0.686) and its labels (0.772);
+plain at p >= 0.770 0.572; without weak labels epoch 4, 0.636 / 0.789; the ground-truth
+model's best epoch is its last. ``--seed 1000 --seeds 0 0`` (other drives, 46 min, every
+best.pt the last epoch): the mode 0.399, the labels 0.539 on their 89 %; with weak labels
+and the outline 0.618 / 0.703 (plain 0.509 / 0.616), without weak labels 0.618 / 0.698,
+ground truth 0.827 (plain 0.706). At 256 x 320 (``--input 256 320``; that run's models
+predate ``outline_point``, so the threshold by training's own ``validate(..., outline=True)``
+over its ``--work``): with weak labels best.pt (epoch 4) at p >= 0.75 0.686 / 0.780 (the
+mode 0.686, 0.6862 against 0.6858), without them 0.694 / 0.783; last.pt at 0.90 0.673 /
+0.754.
+
 The colour outline (2026-12-24, an AVX2-only EPYC, the defaults, 52 min beside other
-jobs; ``--no-outline`` skips it): every model trained with ``outline_point`` too, so it
-carries the threshold of its best anomaly IoU with its anomalies cut from the image by colour
-(:func:`edge.postprocess.colour_outline`), chosen on the validation drives (the label
-models on their geometry labels); the same data and, to the digit, the same models as the
-run below. Plain -> outline, every pixel: the ground-truth model 0.676 -> 0.804 (p >= 0.55,
-precision 0.967); with weak labels 0.571 -> 0.671 (p >= 0.90, precision 0.979), on the
-labels' pixels 0.692 -> 0.753; without them 0.507 -> 0.671. Still under the geometry mode
-(0.686) and its labels (0.772): the threshold chosen on geometry labels (0.90) counts every
-anomaly the network finds beyond them as false; at 0.75 the same model scores 0.718 / 0.800
-(a scratch sweep over ``--work``). At 256 x 320 (the earlier run's weak-label model, the
-same sweep) the chosen 0.90 gives 0.673 / 0.754.
+jobs; ``--no-outline`` skips it; the models then were each run's ``last.pt``): every model
+trained with ``outline_point`` too, so it carries the threshold of its best anomaly IoU
+with its anomalies cut from the image by colour (:func:`edge.postprocess.colour_outline`),
+chosen on the validation drives (the label models on their geometry labels). Plain ->
+outline, every pixel: the ground-truth model 0.676 -> 0.804 (p >= 0.55, precision 0.967);
+with weak labels 0.571 -> 0.671 (p >= 0.90, precision 0.979), on the labels' pixels 0.692
+-> 0.753; without them 0.507 -> 0.671: the last epoch's threshold on geometry labels
+(0.90) counts every anomaly the network finds beyond them as false; at 0.75 the same
+model scores 0.718 / 0.800 (a scratch sweep over ``--work``).
 
 The geometry's seeds beyond the sure range (``geometry.far_seeds``, 2026-12-24, an
 AVX2-only EPYC, the defaults, 33 min; before: ``--pipeline-set geometry.far_seeds=false``):
@@ -260,9 +273,11 @@ def _with_truth(inputs: Path, truth: Path, out: Path, *, keep_ignore: bool = Fal
 
 def _train(data: list[Path], out: Path, args: argparse.Namespace,
            val: list[Path] | None = None, weak_weight: float = 0.0) -> Path:
-    """The network trained on ``data``; with ``val`` (label folders, no ground truth for
-    the geometry-label model) its operating point is chosen there (``operating_point``);
-    ``weak_weight`` > 0 also learns the folders' weak labels (``weak/``)."""
+    """The checkpoint of the network trained on ``data`` that the recipe exports: with
+    ``val`` (label folders, no ground truth for the geometry-label model) ``best.pt``, the
+    epoch of the best validation mIoU, its operating point chosen there
+    (``operating_point``); without, ``last.pt``. ``weak_weight`` > 0 also learns the
+    folders' weak labels (``weak/``)."""
     from edge.training.engine import train
 
     overrides = {**SMOKE_RECIPE.model, **SMOKE_RECIPE.train, "epochs": args.epochs,
@@ -273,7 +288,7 @@ def _train(data: list[Path], out: Path, args: argparse.Namespace,
                  **parse_set_args(args.overrides)}
     result = train(SMOKE_RECIPE.setup, data, val_data=val or None, out_dir=out,
                    overrides=overrides, device=args.device, progress=False)
-    return result.last
+    return result.best or result.last
 
 
 def _model_scores(checkpoint: Path, data: list[Path], device: str, decision: str = "model",
