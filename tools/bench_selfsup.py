@@ -20,18 +20,18 @@ model trained with ``edge-label``'s weak labels too (``--set weak_weight=W``).
 
 The checkpoint validation chose (2026-12-24, an AVX2-only EPYC): each model is scored as
 ``best.pt``, the epoch of the best validation mIoU on the validation drives' labels (the
-recipe's export), not ``last.pt``. Over the kept ``--work`` of the default run (the same
-models): with weak labels epoch 4, the outline at p >= 0.65 0.707 every pixel (precision
-0.964), 0.792 on the labels' pixels: above the geometry mode (0.686) and its labels (0.772);
-plain at p >= 0.770 0.572; without weak labels epoch 4, 0.636 / 0.789; the ground-truth
-model's best epoch is its last. ``--seed 1000 --seeds 0 0`` (other drives, 46 min, every
-best.pt the last epoch): the mode 0.399, the labels 0.539 on their 89 %; with weak labels
-and the outline 0.618 / 0.703 (plain 0.509 / 0.616), without weak labels 0.618 / 0.698,
-ground truth 0.827 (plain 0.706). At 256 x 320 (``--input 256 320``; that run's models
-predate ``outline_point``, so the threshold by training's own ``validate(..., outline=True)``
-over its ``--work``): with weak labels best.pt (epoch 4) at p >= 0.75 0.686 / 0.780 (the
-mode 0.686, 0.6862 against 0.6858), without them 0.694 / 0.783; last.pt at 0.90 0.673 /
-0.754.
+recipe's export), not ``last.pt``. The defaults (``--seeds 0 0``, 36 min alone; the same
+data and models, to the digit, as the run below): with weak labels epoch 4, the outline at
+p >= 0.65 0.707 every pixel (precision 0.964), 0.792 on the labels' pixels: above the
+geometry mode (0.686) and its labels (0.772); plain at p >= 0.770 0.572; without weak
+labels epoch 4, 0.636 / 0.789; the ground-truth model's best epoch is its last. ``--seed
+1000 --seeds 0 0`` (other drives, 46 min, every best.pt the last epoch): the mode 0.399,
+the labels 0.539 on their 89 %; with weak labels and the outline 0.618 / 0.703 (plain
+0.509 / 0.616), without weak labels 0.618 / 0.698, ground truth 0.827 (plain 0.706). At
+256 x 320 (``--input 256 320``; that run's models predate ``outline_point``, so the
+threshold by training's own ``validate(..., outline=True)`` over its ``--work``): with
+weak labels best.pt (epoch 4) at p >= 0.75 0.686 / 0.780 (the mode 0.686, 0.6862 against
+0.6858), without them 0.694 / 0.783; last.pt at 0.90 0.673 / 0.754.
 
 The colour outline (2026-12-24, an AVX2-only EPYC, the defaults, 52 min beside other
 jobs; ``--no-outline`` skips it; the models then were each run's ``last.pt``): every model
