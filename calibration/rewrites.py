@@ -3,7 +3,7 @@
 Measured on this project's DFM-RTFNet (``tools/bench_int8.py``): ORT CPU
 fuses ``DequantizeLinear -> Conv -> QuantizeLinear`` into ``QLinearConv``
 (VNNI int8 kernels) but has no integer ``ConvTranspose``, and runs a few
-ops much slower on uint8 than on float. Five measures, all optional
+ops much slower on uint8 than on float. Six measures, all optional
 (``Int8Options.cpu_speedups``; rule 4 ``Int8Options.signed_matmul``):
 
 1. **ConvTranspose k2 s2 -> 1x1 Conv + a 2x2 pixel shuffle** (exact). The
@@ -26,10 +26,16 @@ ops much slower on uint8 than on float. Five measures, all optional
    610 -> 463 ms, ``tools/bench_int8.py``.) Where shape inference gives no
    static width, ``DepthToSpace`` (CRD) is kept. The output keeps the
    ConvTranspose's tensor name; the intermediates are ``<output>/phases...``.
-2. **MaxPool not fed by a convolution stays float**: ORT turns
+2. **MaxPool not fed by a quantised convolution stays float**: ORT turns
    ``QLinearConv -> MaxPool`` into a fast NHWC uint8 max-pool, but a
    uint8 ``MaxPool`` in NCHW (here: after the first fusion's ``Add``) took
-   about 20 times the float one.
+   about 20 times the float one. The same holds after a float convolution
+   (directly or through a ``Relu``): where an exclusion level keeps the
+   second stream's first convolution float, its MaxPool is kept float with
+   it (:func:`pools_after_float`, and :func:`pools_read_float` after
+   quantisation, else ORT drops the equal DQ / Q pair around it; E,
+   RTFNet-50, 320x480, 2 threads, AVX2:
+   the uint8 NCHW pool took 6.7-7.3 ms, the float NCHWc one 0.3 ms).
 3. **The DFM generators' last convolution stays float**: its output (the
    per-pixel kernels W1, C*K*K / (C/G) channels at the fusion resolution)
    feeds the float ``dfm`` node directly, so quantising it only adds a
@@ -67,18 +73,31 @@ ops much slower on uint8 than on float. Five measures, all optional
    export's form: ``BN(Reshape(MatMul(Reshape(MatMul(alpha, Reshape(bank))),
    F')))``, every intermediate used once, the bank an (M, C, C) initializer
    (or the (M, C*C) one the exporter folds ``Reshape(bank)`` into).
+6. **ReduceMean over H and W -> GlobalAveragePool** (exact). The exporter
+   writes each DFM router's ``adaptive_avg_pool2d(F_t, 1)`` as a
+   ``ReduceMean`` (axes H, W, keepdims). ORT has no integer ReduceMean: it
+   ran float in NCHW, behind a layout ``Transpose`` and a
+   ``DequantizeLinear`` of the whole uint8 feature and before a
+   ``QuantizeLinear``, only to give C means. ``GlobalAveragePool`` becomes
+   ``QLinearGlobalAveragePool``, which ORT runs channels-last on the NHWC
+   tensor its convolutions write: per DFM a DequantizeLinear and a
+   QuantizeLinear fewer, and the layout Transpose moves to the C means (E,
+   RTFNet-50, 320x480, 2 threads, AVX2, ORT's profile: DequantizeLinear 17
+   -> 12 nodes, 3.8 -> 2.3 ms; QuantizeLinear 13 -> 8; Transpose 6.6 -> 4.8
+   ms per run).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Collection
 
 import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
 __all__ = ["CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes", "fold_mixture_norm",
-           "signed_operands"]
+           "mean_to_global_pool", "pools_after_float", "pools_read_float", "signed_operands"]
 
 
 @dataclasses.dataclass
@@ -89,7 +108,8 @@ class CpuRewrite:
         model: the rewritten model (a copy).
         replaced: the replaced node's name -> the names of what replaced it (rule 1:
             ConvTranspose -> (conv node, last shuffle node); rule 5: BatchNormalization
-            -> (folded bank initializer, Add node)).
+            -> (folded bank initializer, Add node); rule 6: ReduceMean ->
+            (GlobalAveragePool node, its output)).
     """
 
     model: onnx.ModelProto
@@ -137,15 +157,22 @@ def _is_k2s2(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto]) -> bool:
             and (len(node.input) < 3 or not node.input[2] or node.input[2] in inits))
 
 
-def _static_widths(model: onnx.ModelProto) -> dict[str, int]:
-    """Tensor name -> its static width (last dim of a 4-D tensor), from shape inference."""
+def _static_shapes(model: onnx.ModelProto) -> dict[str, tuple[int | None, ...]]:
+    """Tensor name -> its shape from shape inference (None for a dimension it left open);
+    tensors of unknown rank are absent."""
     inferred = onnx.shape_inference.infer_shapes(model)
     out = {}
     for vi in list(inferred.graph.value_info) + list(inferred.graph.input):
-        dims = vi.type.tensor_type.shape.dim
-        if len(dims) == 4 and dims[3].HasField("dim_value"):
-            out[vi.name] = dims[3].dim_value
+        if vi.type.tensor_type.HasField("shape"):
+            out[vi.name] = tuple(d.dim_value if d.HasField("dim_value") else None
+                                 for d in vi.type.tensor_type.shape.dim)
     return out
+
+
+def _static_widths(model: onnx.ModelProto) -> dict[str, int]:
+    """Tensor name -> its static width (last dim of a 4-D tensor), from shape inference."""
+    return {name: dims[3] for name, dims in _static_shapes(model).items()
+            if len(dims) == 4 and dims[3] is not None}
 
 
 def _nhwc_shuffle(phases: str, output: str, name: str, c_out: int, width: int
@@ -351,3 +378,96 @@ def fold_mixture_norm(model: onnx.ModelProto) -> CpuRewrite:
     if replaced:
         _set_nodes(graph, nodes)
     return CpuRewrite(out, replaced)
+
+
+def _spatial_mean(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto],
+                  shapes: dict[str, tuple[int | None, ...]]) -> bool:
+    """Whether ``node`` is a ReduceMean over the two spatial axes of a 4-D tensor that
+    keeps its dims (rule 6's pattern); axes from the input (opset >= 18) or the attribute."""
+    if node.op_type != "ReduceMean" or len(shapes.get(node.input[0], ())) != 4:
+        return False
+    if not _attr(node, "keepdims", 1):
+        return False
+    if len(node.input) > 1 and node.input[1]:
+        if node.input[1] not in inits:
+            return False
+        axes = numpy_helper.to_array(inits[node.input[1]]).tolist()
+    else:
+        axes = _attr(node, "axes", None)
+    return axes is not None and sorted(a % 4 for a in axes) == [2, 3]
+
+
+def mean_to_global_pool(model: onnx.ModelProto) -> CpuRewrite:
+    """Rewrite each ReduceMean over H and W of an (N, C, H, W) tensor as GlobalAveragePool
+    (rule 6; exact: the same mean, the same (N, C, 1, 1) output and tensor name).
+
+    Returns:
+        :class:`CpuRewrite` (a copy); ``replaced`` maps each ReduceMean's name to (the
+        GlobalAveragePool node's name, its output).
+    """
+    out = onnx.ModelProto()
+    out.CopyFrom(model)
+    graph = out.graph
+    inits = {i.name: i for i in graph.initializer}
+    shapes = _static_shapes(out)
+    replaced: dict[str, tuple[str, str]] = {}
+    nodes: list[onnx.NodeProto] = []
+    for node in graph.node:
+        if not _spatial_mean(node, inits, shapes):
+            nodes.append(node)
+            continue
+        name = node.name or node.output[0]
+        pool = helper.make_node("GlobalAveragePool", [node.input[0]], [node.output[0]],
+                                name=f"{name}/global_pool")
+        nodes.append(pool)
+        replaced[node.name] = (pool.name, node.output[0])
+    if replaced:
+        _set_nodes(graph, nodes)
+    return CpuRewrite(out, replaced)
+
+
+def pools_after_float(model: onnx.ModelProto, float_nodes: Collection[str]) -> list[str]:
+    """MaxPool nodes rule 2 keeps float because a float node feeds them, directly or
+    through a Relu (an excluded first convolution: else its uint8 NCHW MaxPool runs
+    slowly); names in graph order."""
+    kept = set(float_nodes)
+    producer = {o: n for n in model.graph.node for o in n.output}
+    picked = []
+    for node in model.graph.node:
+        if node.op_type != "MaxPool" or node.name in kept:
+            continue
+        source = producer.get(node.input[0])
+        if source is not None and source.op_type == "Relu" and source.name not in kept:
+            source = producer.get(source.input[0])
+        if source is not None and source.name in kept:
+            picked.append(node.name)
+    return picked
+
+
+def pools_read_float(model: onnx.ModelProto, pools: Collection[str]) -> list[str]:
+    """Rule 2 on a quantised (QDQ) graph, in place: each of ``pools`` that reads
+    ``DequantizeLinear(QuantizeLinear(x))`` reads ``x`` itself.
+
+    A MaxPool after a ``Relu`` has the range of its input, so the quantiser gives its
+    output the input's scale and zero point, and ORT drops such a DQ / Q pair around a
+    MaxPool: the pool kept float by :func:`pools_after_float` would run on uint8 in NCHW
+    after all. Reading the float tensor, it runs float (max-pooling commutes with the
+    monotone quantisation, so only the rounding point moves). Returns the pools rewired.
+    """
+    producer = {o: n for n in model.graph.node for o in n.output}
+    rewired = []
+    for node in model.graph.node:
+        if node.op_type != "MaxPool" or node.name not in pools:
+            continue
+        dq = producer.get(node.input[0])
+        q = producer.get(dq.input[0]) if dq is not None and dq.op_type == "DequantizeLinear" \
+            else None
+        if q is not None and q.op_type == "QuantizeLinear":
+            node.input[0] = q.input[0]
+            rewired.append(node.name)
+    if rewired:
+        used = {i for n in model.graph.node for i in n.input} | {o.name for o in
+                                                                  model.graph.output}
+        _set_nodes(model.graph, [n for n in model.graph.node if n.op_type !=
+                                 "DequantizeLinear" or n.output[0] in used])
+    return rewired

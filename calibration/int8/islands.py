@@ -30,8 +30,8 @@ class WorkingGraph:
         model: the input graph, rewritten with ``cpu_speedups`` (else the input itself).
         replaced: ConvTranspose node name -> (conv, last shuffle node) names of the rewrite.
         speedups: ``{"convtranspose_to_shuffle": [...], "folded_norms": [...],
-            "float_nodes": [...]}`` with ``cpu_speedups``, and ``"signed_operands": [...]`` with
-            ``signed_matmul`` (else empty).
+            "global_pools": [...], "float_nodes": [...]}`` with ``cpu_speedups``, and
+            ``"signed_operands": [...]`` with ``signed_matmul`` (else empty).
     """
 
     model: Any
@@ -40,12 +40,15 @@ class WorkingGraph:
 
     @property
     def rewritten(self) -> bool:
-        """Whether :attr:`model` differs from the input graph (rules 1 and 5)."""
-        return bool(self.replaced or self.speedups.get("folded_norms"))
+        """Whether :attr:`model` differs from the input graph (rules 1, 5 and 6)."""
+        return bool(self.replaced or self.speedups.get("folded_norms")
+                    or self.speedups.get("global_pools"))
 
     @property
     def float_nodes(self) -> list[str]:
-        """The nodes the CPU rules keep float (rules 2 and 3 of :mod:`calibration.rewrites`)."""
+        """The nodes the CPU rules keep float whatever the exclusion level (rules 2 and 3
+        of :mod:`calibration.rewrites`; a level's float convolutions add the MaxPools after
+        them, :func:`calibration.rewrites.pools_after_float`)."""
         return list(self.speedups.get("float_nodes", []))
 
     @property
@@ -61,6 +64,7 @@ def working_graph(proto: Any, opts: Int8Options) -> WorkingGraph:
         convtranspose_to_shuffle,
         cpu_float_nodes,
         fold_mixture_norm,
+        mean_to_global_pool,
         signed_operands,
     )
 
@@ -69,10 +73,12 @@ def working_graph(proto: Any, opts: Int8Options) -> WorkingGraph:
         return WorkingGraph(proto, {}, signed)
     rewrite = convtranspose_to_shuffle(proto)
     folded = fold_mixture_norm(rewrite.model)
-    return WorkingGraph(folded.model, rewrite.replaced,
+    pooled = mean_to_global_pool(folded.model)
+    return WorkingGraph(pooled.model, rewrite.replaced,
                         {"convtranspose_to_shuffle": sorted(rewrite.replaced),
                          "folded_norms": sorted(folded.replaced),
-                         "float_nodes": cpu_float_nodes(folded.model), **signed})
+                         "global_pools": sorted(pooled.replaced),
+                         "float_nodes": cpu_float_nodes(pooled.model), **signed})
 
 
 def exclusion_levels(graph: WorkingGraph, exclude: Sequence[str]

@@ -84,11 +84,15 @@ def _calibrate(twin_path: Path, feeds: Sequence[dict[str, np.ndarray]], opts: In
 
 
 def _quantize(model_path: Path, out_path: Path, cache: Path, opts: Int8Options,
-              exclude: Sequence[str], signed: Sequence[str], large: bool) -> None:
+              exclude: Sequence[str], signed: Sequence[str], large: bool,
+              float_pools: Sequence[str] = ()) -> None:
     """``quantize_static`` of ``model_path`` with ``exclude`` kept float and the ``signed``
-    tensors symmetric int8 (rule 4 of :mod:`calibration.rewrites`; uint8 activations only)."""
+    tensors symmetric int8 (rule 4 of :mod:`calibration.rewrites`; uint8 activations only);
+    the ``float_pools`` (among ``exclude``) then read their float input (rule 2)."""
+    import onnx
     from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
 
+    from calibration.rewrites import pools_read_float
     from export.dynamic_channelwise import register_schema
 
     register_schema()
@@ -106,6 +110,10 @@ def _quantize(model_path: Path, out_path: Path, cache: Path, opts: Int8Options,
                            # TensorRT has no int32 DequantizeLinear: biases stay float
                            "QuantizeBias": opts.target != "tensorrt",
                            "TensorQuantOverrides": overrides})
+    if float_pools:
+        quantised = onnx.load(str(out_path), load_external_data=False)  # data file stays
+        if pools_read_float(quantised, float_pools):
+            onnx.save(quantised, str(out_path))
 
 
 def agreement(reference: Path, candidate: Path, feeds: Sequence[dict[str, np.ndarray]],
@@ -169,6 +177,7 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
     import onnx
     from onnxruntime.quantization.calibrate import save_tensors_data
 
+    from calibration.rewrites import pools_after_float
     from calibration.twin import dfm_nodes, standard_twin
 
     work, source = graph.model, model
@@ -198,7 +207,11 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
         # on the (rewritten) input graph: its non-dfm node names are the twin's, and only
         # it has the dfm nodes the generators keyword starts from
         excluded = [n for n in exclusion_nodes(work, level) if n not in always]
-        _quantize(target, candidate, cache, opts, always + excluded, signed, large)
+        # rule 2: a MaxPool after a float convolution stays float too
+        pools = (pools_after_float(work, always + excluded)
+                 if "float_nodes" in graph.speedups else [])
+        excluded += [n for n in pools if n not in excluded]
+        _quantize(target, candidate, cache, opts, always + excluded, signed, large, pools)
         agreed = agreement(model, candidate, feeds, opts.threads)
         chosen = level
         if agreed >= opts.min_agreement:

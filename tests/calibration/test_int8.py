@@ -117,6 +117,17 @@ def test_upsampling_runs_as_one_uint8_block_copy_in_ort(int8_custom, custom):
     assert not any(n.name.endswith(("/to_nhwc", "/to_nchw")) for n in ops)
 
 
+def test_router_means_run_as_integer_pools_in_ort(int8_custom):
+    """calibration.rewrites rule 6 as ORT runs it: each DFM router's spatial mean is a
+    QLinearGlobalAveragePool, no float ReduceMean (behind a DequantizeLinear) is left."""
+    from edge.profile.node_profile import optimised_graph
+
+    info = json.loads(read_model_header(int8_custom.path).metadata["quantization"])
+    assert len(info["cpu_speedups"]["global_pools"]) == 5
+    ops = [n.op_type for n in optimised_graph(int8_custom.path, None).node]
+    assert ops.count("QLinearGlobalAveragePool") == 5 and "ReduceMean" not in ops
+
+
 def _matmul_zero_point_types(graph: onnx.GraphProto, b_index: int) -> list[tuple[int, int]]:
     """(A, B) zero-point dtypes of every (QLinear)MatMul: from the DequantizeLinear nodes
     feeding a QDQ MatMul (``b_index`` 1) or the QLinearMatMul's own inputs (``b_index`` 5)."""
@@ -233,6 +244,13 @@ def test_standard_form_and_float_islands(smoke_model, custom, tmp_path):
             assert inits[node.input[1]].data_type == TensorProto.FLOAT
     assert res.report["rows"][-1]["precision"] == "int8"
     assert res.report["fp16_skipped"].startswith("not requested")
+    # rule 2: the second stream's MaxPool after its float first convolution stays float
+    # and reads the float Relu output, no DequantizeLinear (ORT drops a DQ -> MaxPool -> Q
+    # of one scale, which minmax ranges give, and runs the pool on uint8 in NCHW)
+    producer = {o: n for n in model.graph.node for o in n.output}
+    pools = [n for n in model.graph.node if n.op_type == "MaxPool" and n.name in float_nodes]
+    assert any(producer[p.input[0]].op_type == "Relu" and producer[
+        producer[p.input[0]].input[0]].name in exclusion_nodes(custom, ["first"]) for p in pools)
 
 
 def test_exclusion_keywords(custom):

@@ -1,5 +1,5 @@
-"""calibration/rewrites.py: the ConvTranspose rewrite is exact; the float and signed rules pick
-their nodes."""
+"""calibration/rewrites.py: the ConvTranspose and mean rewrites are exact; the float and signed
+rules pick their nodes; a float pool reads the float tensor after quantisation."""
 
 from __future__ import annotations
 
@@ -9,7 +9,14 @@ import onnxruntime as ort
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
-from calibration.rewrites import convtranspose_to_shuffle, cpu_float_nodes, signed_operands
+from calibration.rewrites import (
+    convtranspose_to_shuffle,
+    cpu_float_nodes,
+    mean_to_global_pool,
+    pools_after_float,
+    pools_read_float,
+    signed_operands,
+)
 from calibration.twin import dfm_nodes
 
 
@@ -129,3 +136,111 @@ def test_folding_the_dfm_norms_into_the_banks_is_exact_on_the_smoke_model(
         feed = {s.name: rng.standard_normal(s.shape).astype(np.float32) for s in ref.inputs}
         a, b = ref.infer(feed)["logits"], got.infer(feed)["logits"]
         assert np.max(np.abs(a - b)) <= 1e-4 * max(1.0, float(np.max(np.abs(a))))
+
+
+def _means_model() -> onnx.ModelProto:
+    f = TensorProto.FLOAT
+    x = helper.make_tensor_value_info("x", f, [2, 3, 4, 5])
+    outs = [helper.make_tensor_value_info(n, f, s) for n, s in
+            (("hw", [2, 3, 1, 1]), ("c", [2, 1, 4, 5]), ("flat", [2, 3]), ("old", [2, 3, 1, 1]))]
+    inits = [numpy_helper.from_array(np.array(a, np.int64), n) for n, a in
+             (("hw_axes", [-1, -2]), ("c_axis", [1]), ("wh_axes", [3, 2]))]
+    nodes = [
+        helper.make_node("ReduceMean", ["x", "hw_axes"], ["hw"], name="hw"),
+        helper.make_node("ReduceMean", ["x", "c_axis"], ["c"], name="c"),          # channels
+        helper.make_node("ReduceMean", ["x", "wh_axes"], ["flat"], name="flat",
+                         keepdims=0),                                              # (2, 3)
+        helper.make_node("ReduceMean", ["x", "wh_axes"], ["old"], name="old"),     # H, W too
+    ]
+    return helper.make_model(helper.make_graph(nodes, "g", [x], outs, inits),
+                             opset_imports=[helper.make_opsetid("", 18)])
+
+
+def test_spatial_means_become_global_pools_exactly():
+    """Rule 6: a ReduceMean over H and W that keeps its dims becomes GlobalAveragePool (same
+    output name and values); a channel mean and one that drops the dims are left alone."""
+    model = _means_model()
+    result = mean_to_global_pool(model)
+    assert result.replaced == {"hw": ("hw/global_pool", "hw"), "old": ("old/global_pool",
+                                                                         "old")}
+    ops = [n.op_type for n in result.model.graph.node]
+    assert ops == ["GlobalAveragePool", "ReduceMean", "ReduceMean", "GlobalAveragePool"]
+    assert {i.name for i in result.model.graph.initializer} == {"c_axis", "wh_axes"}
+    onnx.checker.check_model(result.model, full_check=True)
+    feed = {"x": np.random.default_rng(2).standard_normal((2, 3, 4, 5)).astype(np.float32)}
+    sess = [ort.InferenceSession(m.SerializeToString(), providers=["CPUExecutionProvider"])
+            for m in (model, result.model)]
+    ref, got = (s.run(None, feed) for s in sess)
+    expected = feed["x"].mean(axis=(2, 3), keepdims=True)
+    assert got[0].shape == (2, 3, 1, 1) and np.allclose(got[0], expected, atol=1e-6)
+    for a, b in zip(ref, got):
+        assert a.shape == b.shape and np.allclose(a, b, atol=1e-6)
+
+
+def test_spatial_means_of_the_smoke_model_become_global_pools(custom, smoke_model, tmp_path):
+    """Rule 6 on the smoke model (setup E): the five DFM routers' means, logits unchanged."""
+    from edge.runtime import OrtRunner
+
+    result = mean_to_global_pool(custom)
+    assert len(result.replaced) == 5 == len(dfm_nodes(custom))
+    assert not any(n.op_type == "ReduceMean" for n in result.model.graph.node)
+    onnx.save(result.model, str(tmp_path / "pooled.onnx"))
+    ref, got = OrtRunner(smoke_model.onnx), OrtRunner(tmp_path / "pooled.onnx")
+    feed = {s.name: np.random.default_rng(6).standard_normal(s.shape).astype(np.float32)
+            for s in ref.inputs}
+    a, b = ref.infer(feed)["logits"], got.infer(feed)["logits"]
+    assert np.max(np.abs(a - b)) <= 1e-5 * max(1.0, float(np.max(np.abs(a))))
+
+
+def _pool_chain_model(quantised: bool) -> onnx.ModelProto:
+    """conv -> relu -> pool_a, conv -> pool_b, conv_q -> relu_q -> pool_c; with ``quantised``
+    a QuantizeLinear / DequantizeLinear pair before each pool (as ``quantize_static`` writes)."""
+    f = TensorProto.FLOAT
+    x = helper.make_tensor_value_info("x", f, [1, 2, 8, 8])
+    outs = [helper.make_tensor_value_info(n, f, [1, 2, 4, 4]) for n in ("a", "b", "c")]
+    inits = [numpy_helper.from_array(np.full((2, 2, 1, 1), 0.5, np.float32), "w"),
+             numpy_helper.from_array(np.array(0.05, np.float32), "s"),
+             numpy_helper.from_array(np.array(0, np.uint8), "z")]
+    nodes = [helper.make_node("Conv", ["x", "w"], ["c1"], name="conv"),
+             helper.make_node("Relu", ["c1"], ["r1"], name="relu"),
+             helper.make_node("Conv", ["x", "w"], ["c2"], name="conv_b"),
+             helper.make_node("Conv", ["x", "w"], ["c3"], name="conv_q"),
+             helper.make_node("Relu", ["c3"], ["r3"], name="relu_q")]
+    for pool, src in (("a", "r1"), ("b", "c2"), ("c", "r3")):
+        if quantised:
+            nodes += [helper.make_node("QuantizeLinear", [src, "s", "z"], [f"{src}_q"],
+                                       name=f"{src}_Q"),
+                      helper.make_node("DequantizeLinear", [f"{src}_q", "s", "z"],
+                                       [f"{src}_dq"], name=f"{src}_DQ")]
+            src = f"{src}_dq"
+        nodes.append(helper.make_node("MaxPool", [src], [pool], name=f"pool_{pool}",
+                                      kernel_shape=[2, 2], strides=[2, 2]))
+    return helper.make_model(helper.make_graph(nodes, "g", [x], outs, inits),
+                             opset_imports=[helper.make_opsetid("", 18)])
+
+
+def test_pools_after_float_convolutions_stay_float_and_read_the_float_tensor():
+    """Rule 2's second half: the MaxPools a float convolution feeds (directly or through a
+    Relu) are picked, and on the quantised graph they read the float tensor, the Q / DQ
+    pair they bypassed removed where nothing else reads it; the values stay the pool of the
+    float tensor."""
+    model = _pool_chain_model(quantised=False)
+    assert pools_after_float(model, ["conv", "conv_b"]) == ["pool_a", "pool_b"]
+    assert pools_after_float(model, ["relu_q"]) == ["pool_c"]
+    assert pools_after_float(model, []) == []
+    quantised = _pool_chain_model(quantised=True)
+    assert pools_read_float(quantised, ["pool_a", "pool_b"]) == ["pool_a", "pool_b"]
+    nodes = {n.name: n for n in quantised.graph.node}
+    assert nodes["pool_a"].input[0] == "r1" and nodes["pool_b"].input[0] == "c2"
+    assert nodes["pool_c"].input[0] == "r3_dq"                      # not among the pools
+    assert "r1_DQ" not in nodes and "c2_DQ" not in nodes and "r3_DQ" in nodes
+    onnx.checker.check_model(quantised, full_check=True)
+    feed = {"x": np.random.default_rng(3).standard_normal((1, 2, 8, 8)).astype(np.float32)}
+    (a, b, c), (fa, fb, _) = (_run_all(m, feed) for m in (quantised, model))
+    assert np.array_equal(a, fa) and np.array_equal(b, fb)
+    assert np.allclose(c, fa, atol=0.05 / 2 + 1e-6)   # the quantised path, rounded
+
+
+def _run_all(model: onnx.ModelProto, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
+    sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    return sess.run(None, feed)
