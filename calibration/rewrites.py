@@ -158,33 +158,11 @@ def _is_k2s2(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto]) -> bool:
 
 
 def _static_shapes(model: onnx.ModelProto) -> dict[str, tuple[int | None, ...]]:
-    """Tensor name -> its shape from shape inference (None for a dimension it left open);
-    tensors of unknown rank are absent.
+    """Tensor name -> its shape from shape inference (None for a dimension it left open,
+    () where it knows none): :func:`calibration.twin.value_types`' dims."""
+    from calibration.twin import value_types
 
-    Inferred on a copy without the weights' values (only the int64 initializers keep
-    theirs: shape inputs such as Reshape's): the same shapes, in milliseconds instead of
-    the ~9 s ONNX's inference takes over RTFNet-50's 830 MB of weights.
-    """
-    light = onnx.ModelProto()
-    light.ir_version = model.ir_version
-    light.opset_import.extend(model.opset_import)
-    light.functions.extend(model.functions)
-    for field in ("node", "input", "output", "value_info"):
-        getattr(light.graph, field).extend(getattr(model.graph, field))
-    for init in model.graph.initializer:
-        kept = light.graph.initializer.add()
-        if init.data_type == onnx.TensorProto.INT64:
-            kept.CopyFrom(init)
-        else:
-            kept.name, kept.data_type = init.name, init.data_type
-            kept.dims.extend(init.dims)
-    inferred = onnx.shape_inference.infer_shapes(light)
-    out = {}
-    for vi in list(inferred.graph.value_info) + list(inferred.graph.input):
-        if vi.type.tensor_type.HasField("shape"):
-            out[vi.name] = tuple(d.dim_value if d.HasField("dim_value") else None
-                                 for d in vi.type.tensor_type.shape.dim)
-    return out
+    return {name: dims for name, (_, dims) in value_types(model).items()}
 
 
 def _static_widths(model: onnx.ModelProto) -> dict[str, int]:

@@ -33,7 +33,7 @@ from onnx import TensorProto, helper, numpy_helper
 
 from edge.errors import InputError
 
-__all__ = ["DFM_DOMAIN", "DFM_OP", "Twin", "dfm_nodes", "standard_twin"]
+__all__ = ["DFM_DOMAIN", "DFM_OP", "Twin", "dfm_nodes", "standard_twin", "value_types"]
 
 DFM_DOMAIN = "dfm"
 DFM_OP = "DynamicChannelwiseConv"
@@ -72,14 +72,36 @@ def _attr(node: onnx.NodeProto, name: str, default: int) -> int:
     return default
 
 
-def _value_types(model: onnx.ModelProto) -> dict[str, tuple[int, tuple[int | None, ...]]]:
-    """Element type and static dims (None = symbolic) of every typed value, after shape
-    inference (with the dfm schema registered, so it runs through the custom nodes)."""
+def _weightless(model: onnx.ModelProto) -> onnx.ModelProto:
+    """``model`` without its weights' values (names, types and dims kept); int64 and small
+    initializers keep theirs: the inputs shape inference reads (Reshape's shape, Resize's
+    scales...)."""
+    light = onnx.ModelProto()
+    light.ir_version = model.ir_version
+    light.opset_import.extend(model.opset_import)
+    light.functions.extend(model.functions)
+    for field in ("node", "input", "output", "value_info"):
+        getattr(light.graph, field).extend(getattr(model.graph, field))
+    for init in model.graph.initializer:
+        kept = light.graph.initializer.add()
+        if init.data_type == onnx.TensorProto.INT64 or int(np.prod(init.dims)) <= 64:
+            kept.CopyFrom(init)
+        else:
+            kept.name, kept.data_type = init.name, init.data_type
+            kept.dims.extend(init.dims)
+    return light
+
+
+def value_types(model: onnx.ModelProto) -> dict[str, tuple[int, tuple[int | None, ...]]]:
+    """Element type and static dims (None = symbolic; () where no shape is known) of every
+    typed value, after shape inference (with the dfm schema registered, so it runs
+    through the custom nodes). Inferred on :func:`_weightless` ``model``: the same
+    shapes, in milliseconds instead of the ~9 s ONNX takes over RTFNet-50's 830 MB."""
     from export.dynamic_channelwise import register_schema
 
     register_schema()
     try:
-        inferred = onnx.shape_inference.infer_shapes(model)
+        inferred = onnx.shape_inference.infer_shapes(_weightless(model))
     except Exception:  # noqa: BLE001 - fall back to the types the file carries
         inferred = model
     out: dict[str, tuple[int, tuple[int | None, ...]]] = {}
@@ -149,7 +171,7 @@ def standard_twin(model: onnx.ModelProto) -> Twin:
     nodes = dfm_nodes(twin)
     if not nodes:
         return Twin(twin, {})
-    values = _value_types(model)
+    values = value_types(model)
     replaced: dict[str, list[str]] = {}
     new_nodes: list[onnx.NodeProto] = []
     for node in twin.graph.node:
