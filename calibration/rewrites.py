@@ -34,8 +34,8 @@ ops much slower on uint8 than on float. Six measures, all optional
    second stream's first convolution float, its MaxPool is kept float with
    it (:func:`pools_after_float`, and :func:`pools_read_float` after
    quantisation, else ORT drops the equal DQ / Q pair around it; E,
-   RTFNet-50, 320x480, 2 threads, AVX2:
-   the uint8 NCHW pool took 6.7-7.3 ms, the float NCHWc one 0.3 ms).
+   RTFNet-50, 320x480, 2 threads, AVX2: the uint8 NCHW pool took
+   6.7-7.8 ms, the float NCHWc one 0.3-0.8 ms).
 3. **The DFM generators' last convolution stays float**: its output (the
    per-pixel kernels W1, C*K*K / (C/G) channels at the fusion resolution)
    feeds the float ``dfm`` node directly, so quantising it only adds a

@@ -208,8 +208,7 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
         # it has the dfm nodes the generators keyword starts from
         excluded = [n for n in exclusion_nodes(work, level) if n not in always]
         # rule 2: a MaxPool after a float convolution stays float too
-        pools = (pools_after_float(work, always + excluded)
-                 if "float_nodes" in graph.speedups else [])
+        pools = pools_after_float(work, always + excluded) if opts.cpu_speedups else []
         excluded += [n for n in pools if n not in excluded]
         _quantize(target, candidate, cache, opts, always + excluded, signed, large, pools)
         agreed = agreement(model, candidate, feeds, opts.threads)
