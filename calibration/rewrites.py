@@ -3,8 +3,9 @@
 Measured on this project's DFM-RTFNet (``tools/bench_int8.py``): ORT CPU
 fuses ``DequantizeLinear -> Conv -> QuantizeLinear`` into ``QLinearConv``
 (VNNI int8 kernels) but has no integer ``ConvTranspose``, and runs a few
-ops much slower on uint8 than on float. Six measures, all optional
-(``Int8Options.cpu_speedups``; rule 4 ``Int8Options.signed_matmul``):
+ops much slower on uint8 than on float. Seven measures, all optional
+(``Int8Options.cpu_speedups``; rule 4 ``Int8Options.signed_matmul``, rule 7
+``Int8Options.split_filters``):
 
 1. **ConvTranspose k2 s2 -> 1x1 Conv + a 2x2 pixel shuffle** (exact). The
    decoder's upsampling ``ConvTranspose`` (kernel 2, stride 2, no padding,
@@ -85,6 +86,25 @@ ops much slower on uint8 than on float. Six measures, all optional
    RTFNet-50, 320x480, 2 threads, AVX2, ORT's profile: DequantizeLinear 17
    -> 12 nodes, 3.8 -> 2.3 ms; QuantizeLinear 13 -> 8; Transpose 6.6 -> 4.8
    ms per run).
+7. **A convolution with a wide int8 filter split by output channels** (exact; on
+   the quantised QDQ graph, :func:`split_wide_filters`). ORT's ``QLinearConv``
+   gives each thread thin slices of the output pixels (about five per thread) and
+   streams the whole filter once per slice, so a filter larger than the last-level
+   cache comes from memory every time, both threads at once. RTFNet-50's decoder
+   has two 3x3 2048 -> 2048 convolutions at 1/32 scale (10 x 15 pixels at 320 x
+   480) with 36 MiB filters: they ran at 82 % of the int8 GEMM peak where every
+   other large layer ran at 100 %. Where an int8 filter exceeds
+   :data:`WIDE_FILTER_BYTES`, the convolution becomes the fewest equal
+   output-channel chunks within it (a power of two, each a multiple of 64
+   channels, MLAS's AVX-512 channel block), each with its slice of the weights,
+   scales and bias and the whole output's scale and zero point, joined by a
+   ``Concat`` that ORT runs as a ``QLinearConcat`` of equal scales (a copy). Each
+   chunk's filter stays in the cache across the slices. Measured (E, RTFNet-50,
+   320 x 480, 2 threads, AVX2 with a 32 MiB L3, ORT's profile, best of two): the
+   two layers 37.3 / 37.0 -> 32.8 / 32.7 ms (four chunks); the 9 MiB filters (3x3
+   1024 -> 1024) gained nothing from a split (8.08 vs 8.12 ms) and stay whole;
+   INT8 round-robin 610.4 -> 597.2 ms (median of 16). One thread streams alone and
+   gains nothing (65.8 ms both ways, the layer alone in a scratch benchmark).
 """
 
 from __future__ import annotations
@@ -96,8 +116,15 @@ import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
-__all__ = ["CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes", "fold_mixture_norm",
-           "mean_to_global_pool", "pools_after_float", "pools_read_float", "signed_operands"]
+__all__ = ["WIDE_FILTER_BYTES", "CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes",
+           "fold_mixture_norm", "mean_to_global_pool", "pools_after_float", "pools_read_float",
+           "signed_operands", "split_wide_filters", "wide_filters"]
+
+#: Rule 7 splits an int8 filter larger than this (half a 32 MiB L3; RTFNet-50's 9 MiB
+#: filters gained nothing from a split).
+WIDE_FILTER_BYTES = 16 * 2**20
+#: Rule 7's chunks are multiples of this many output channels (MLAS's AVX-512 block).
+_CHUNK_ALIGN = 64
 
 
 @dataclasses.dataclass
@@ -467,3 +494,152 @@ def pools_read_float(model: onnx.ModelProto, pools: Collection[str]) -> list[str
         _set_nodes(model.graph, [n for n in model.graph.node if n.op_type !=
                                  "DequantizeLinear" or n.output[0] in used])
     return rewired
+
+
+def _is_init_dq(node: onnx.NodeProto | None, inits: dict[str, onnx.TensorProto]) -> bool:
+    """Whether ``node`` is a ``DequantizeLinear`` of initializers only."""
+    return (node is not None and node.op_type == "DequantizeLinear"
+            and all(not name or name in inits for name in node.input))
+
+
+def _chunk_count(filter_bytes: int, channels: int, max_bytes: int) -> int:
+    """Rule 7's chunks of a filter: the fewest (a power of two) of at most ``max_bytes``
+    each, each a multiple of :data:`_CHUNK_ALIGN` channels; 1 where there is no such
+    split."""
+    chunks = 1
+    while filter_bytes > chunks * max_bytes:
+        chunks *= 2
+        if channels % (chunks * _CHUNK_ALIGN):
+            return 1
+    return chunks
+
+
+def wide_filters(model: onnx.ModelProto, max_bytes: int | None = None) -> dict[str, int]:
+    """Rule 7's convolutions of a quantised (QDQ) graph: node name -> chunk count.
+
+    Picked: a one-group ``Conv`` whose filter is the ``DequantizeLinear`` (per tensor,
+    or per output channel on axis 0) of an int8 initializer of more than ``max_bytes``,
+    whose bias, if any, is an initializer or the ``DequantizeLinear`` of one, and whose
+    output only a ``QuantizeLinear`` reads (``max_bytes`` None: :data:`WIDE_FILTER_BYTES`).
+    Reads the initializers' dims only: ``model`` may be loaded without its external data.
+    """
+    limit = WIDE_FILTER_BYTES if max_bytes is None else max_bytes
+    graph = model.graph
+    inits = {i.name: i for i in graph.initializer}
+    producer = {o: n for n in graph.node for o in n.output}
+    readers: dict[str, list[onnx.NodeProto]] = {}
+    for node in graph.node:
+        for name in node.input:
+            readers.setdefault(name, []).append(node)
+    outputs = {o.name for o in graph.output}
+    picked: dict[str, int] = {}
+    for node in graph.node:
+        if node.op_type != "Conv" or int(_attr(node, "group", 1)) != 1:
+            continue
+        weight = producer.get(node.input[1])
+        users = readers.get(node.output[0], [])
+        bias = node.input[2] if len(node.input) > 2 else ""
+        if (not _is_init_dq(weight, inits) or int(_attr(weight, "axis", 1)) != 0
+                or inits[weight.input[0]].data_type != onnx.TensorProto.INT8
+                or node.output[0] in outputs or len(users) != 1
+                or users[0].op_type != "QuantizeLinear"
+                or (bias and bias not in inits and not _is_init_dq(producer.get(bias),
+                                                                    inits))):
+            continue
+        dims = list(inits[weight.input[0]].dims)
+        chunks = _chunk_count(int(np.prod(dims)), dims[0], limit)
+        if chunks > 1:
+            picked[node.name] = chunks
+    return picked
+
+
+def _chunk_of(inits: dict[str, onnx.TensorProto], name: str, part: slice, new: str,
+              channels: int) -> onnx.TensorProto | None:
+    """The output-channel slice ``part`` of initializer ``name``, named ``new``; None for
+    a value with no channel axis (a per-tensor scale or zero point: the chunk shares it)."""
+    value = numpy_helper.to_array(inits[name])
+    if value.ndim == 0 or value.shape[0] != channels:
+        return None
+    return numpy_helper.from_array(np.ascontiguousarray(value[part]), new)
+
+
+def _chunk_dq(dq: onnx.NodeProto, inits: dict[str, onnx.TensorProto], part: slice,
+              prefix: str, channels: int) -> tuple[onnx.NodeProto, list[onnx.TensorProto]]:
+    """``DequantizeLinear`` ``prefix`` of the ``part`` slice of ``dq``'s initializers."""
+    names, made = [], []
+    for slot, name in enumerate(dq.input):
+        piece = _chunk_of(inits, name, part, f"{prefix}/{slot}", channels) if name else None
+        names.append(piece.name if piece is not None else name)
+        made += [piece] if piece is not None else []
+    node = helper.make_node("DequantizeLinear", names, [f"{prefix}/value"], name=prefix)
+    node.attribute.extend(dq.attribute)
+    return node, made
+
+
+def split_wide_filters(model: onnx.ModelProto, max_bytes: int | None = None
+                       ) -> dict[str, int]:
+    """Rule 7 on a quantised (QDQ) graph, in place: each of :func:`wide_filters`'
+    convolutions becomes its output-channel chunks joined by a ``Concat``.
+
+    Chunk ``k`` of a ``Conv`` named ``c``: ``c/chunk<k>/weight`` (the ``DequantizeLinear``
+    of its slice of the int8 filter and of per-channel scales and zero points), its bias
+    likewise (``c/chunk<k>/bias``), ``c/chunk<k>`` (the Conv, same attributes), then a
+    ``QuantizeLinear`` / ``DequantizeLinear`` pair with the scale and zero point of the
+    ``QuantizeLinear`` that read the whole output. ``c/concat`` (axis 1) writes the
+    original output tensor, which that ``QuantizeLinear`` still reads. ORT fuses each
+    chunk into a ``QLinearConv`` and the Concat into a ``QLinearConcat`` of equal scales:
+    the same uint8 values as the whole convolution. Needs the initializers' values.
+
+    Returns:
+        The split convolutions' names -> their chunk counts (empty: nothing changed).
+    """
+    graph = model.graph
+    picked = wide_filters(model, max_bytes)
+    if not picked:
+        return picked
+    inits = {i.name: i for i in graph.initializer}
+    producer = {o: n for n in graph.node for o in n.output}
+    reader = {name: n for n in graph.node for name in n.input}
+    nodes: list[onnx.NodeProto] = []
+    for node in graph.node:
+        chunks = picked.get(node.name)
+        if chunks is None:
+            nodes.append(node)
+            continue
+        weight = producer[node.input[1]]
+        channels = int(inits[weight.input[0]].dims[0])
+        quant = reader[node.output[0]]
+        bias = node.input[2] if len(node.input) > 2 else ""
+        parts = []
+        for k in range(chunks):
+            part = slice(k * channels // chunks, (k + 1) * channels // chunks)
+            prefix = f"{node.name}/chunk{k}"
+            w_dq, made = _chunk_dq(weight, inits, part, f"{prefix}/weight", channels)
+            nodes.append(w_dq)
+            inputs = [node.input[0], w_dq.output[0]]
+            if bias in inits:
+                made.append(_chunk_of(inits, bias, part, f"{prefix}/bias", channels))
+                inputs.append(made[-1].name)
+            elif bias:
+                b_dq, b_made = _chunk_dq(producer[bias], inits, part, f"{prefix}/bias",
+                                         channels)
+                nodes.append(b_dq)
+                made += b_made
+                inputs.append(b_dq.output[0])
+            graph.initializer.extend(made)
+            conv = helper.make_node("Conv", inputs, [f"{prefix}/output"], name=prefix)
+            conv.attribute.extend(node.attribute)
+            q = helper.make_node("QuantizeLinear", [conv.output[0], *quant.input[1:]],
+                                 [f"{prefix}/quantised"], name=f"{prefix}/quantise")
+            dq = helper.make_node("DequantizeLinear", [q.output[0], *quant.input[1:]],
+                                  [f"{prefix}/dequantised"], name=f"{prefix}/dequantise")
+            q.attribute.extend(quant.attribute)
+            dq.attribute.extend(a for a in quant.attribute if a.name == "axis")
+            nodes += [conv, q, dq]
+            parts.append(dq.output[0])
+        nodes.append(helper.make_node("Concat", parts, [node.output[0]], axis=1,
+                                      name=f"{node.name}/concat"))
+    used = {name for n in nodes for name in n.input} | {o.name for o in graph.output}
+    _set_nodes(graph, [n for n in nodes
+                       if n.op_type != "DequantizeLinear" or n.output[0] in used])
+    return picked

@@ -55,6 +55,7 @@ VARIANTS: dict[str, dict] = {
     "full-range": {"reduce_range": False},  # 8-bit weights everywhere (the default on VNNI)
     "no-speedups": {"cpu_speedups": False},  # the same without calibration.rewrites
     "uint8-matmul": {"signed_matmul": False},  # without its rule 4 (uint8 x uint8 MatMuls)
+    "whole-filters": {"split_filters": False},  # without its rule 7 (wide filters whole)
     "s8s8": {"activation_type": "int8", "symmetric_activations": True},
     "per-tensor": {"per_channel": False},
     "reduce-range": {"reduce_range": True},

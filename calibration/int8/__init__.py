@@ -32,7 +32,9 @@ The route, step by step:
    ``check-trt`` (:func:`calibration.int8.model.check_for_tensorrt`). With
    ``cpu_speedups`` (the cpu target's default)
    the graph first gets the exact rewrites and float rules of
-   :mod:`calibration.rewrites` that make ORT's CPU kernels fast.
+   :mod:`calibration.rewrites` that make ORT's CPU kernels fast, and the
+   quantised graph its wide filters split by output channels (rule 7,
+   ``split_filters``).
 5. **Float islands** (``exclude``): node names, and the keywords ``first``
    (the convolutions reading the network inputs), ``last`` (the
    (transposed) convolutions nearest the logits) and ``generators`` (each

@@ -82,7 +82,9 @@ def quantize_int8(model: str | os.PathLike[str], data: str | os.PathLike[str],
     workdir = Path(tempfile.mkdtemp(prefix=f".{out_path.stem}.", dir=out_path.parent))
     try:
         q = quantize_on_twin(Path(model), graph, form, feeds, levels, opts, workdir, large)
-        info = quantization_info(opts, len(feeds), q.exclusion, q.float_nodes, graph.speedups)
+        speedups = ({**graph.speedups, "split_filters": q.split} if opts.split_filters
+                    else graph.speedups)
+        info = quantization_info(opts, len(feeds), q.exclusion, q.float_nodes, speedups)
         if q.signed:   # keep the int8 MatMul operands int8 in ORT (edge.runtime.session)
             props[MODEL_SESSION_CONFIG] = json.dumps({"session.qdqisint8allowed": "1"})
         (workdir / "out").mkdir()

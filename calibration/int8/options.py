@@ -74,6 +74,9 @@ class Int8Options:
             VNNI uint8 x int8 kernel instead of uint8 x uint8); None =
             ``cpu_speedups``. Only with uint8 activations and without
             ``reduce_range``.
+        split_filters: rule 7 of :mod:`calibration.rewrites`: a convolution whose
+            int8 filter is wider than the cache share it is streamed through split by
+            output channels after quantisation (exact); None = ``cpu_speedups``.
         trt_version: the TensorRT version ``check-trt`` checks a tensorrt
             target against (None: the installed one, else 10.3).
         fp16: also export and measure an FP16 model (needs the checkpoint).
@@ -95,6 +98,7 @@ class Int8Options:
     min_agreement: float = 0.98
     cpu_speedups: bool | None = None
     signed_matmul: bool | None = None
+    split_filters: bool | None = None
     trt_version: str | None = None
     fp16: bool = True
     threads: int | None = None
@@ -112,8 +116,9 @@ class Int8Options:
             from edge.profile.environment import int8_pairs_saturate
 
             object.__setattr__(self, "reduce_range", not trt and int8_pairs_saturate())
-        if self.signed_matmul is None:
-            object.__setattr__(self, "signed_matmul", self.cpu_speedups)
+        for name in ("signed_matmul", "split_filters"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, self.cpu_speedups)
         if trt and (self.activation_type != "int8" or not self.symmetric_activations
                     or self.reduce_range or not self.per_channel or self.cpu_speedups):
             raise ConfigError("--target tensorrt needs int8 symmetric activations and "

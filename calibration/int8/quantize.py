@@ -145,6 +145,8 @@ class Quantised:
             :mod:`calibration.rewrites`; empty for int8 activations and with
             ``reduce_range``).
         agreement: its argmax agreement with FP32 on the calibration frames.
+        split: the convolutions split by output channels -> their chunk counts (rule 7
+            of :mod:`calibration.rewrites`, after the level was chosen: exact).
     """
 
     path: Path
@@ -154,6 +156,7 @@ class Quantised:
     excluded: list[str]
     agreement: float
     signed: list[str] = dataclasses.field(default_factory=list)
+    split: dict[str, int] = dataclasses.field(default_factory=dict)
 
     @property
     def float_nodes(self) -> list[str]:
@@ -215,4 +218,26 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
         chosen = level
         if agreed >= opts.min_agreement:
             break
-    return Quantised(candidate, ranges, chosen, always, excluded, agreed, signed)
+    candidate, split = (_split_filters(candidate, large) if opts.split_filters
+                        else (candidate, {}))
+    return Quantised(candidate, ranges, chosen, always, excluded, agreed, signed, split)
+
+
+def _split_filters(path: Path, large: bool) -> tuple[Path, dict[str, int]]:
+    """Rule 7 of :mod:`calibration.rewrites` on the quantised model at ``path``: (the
+    model to keep, the split convolutions -> chunk counts). The weights are loaded only
+    where a filter is wide; the result goes to a new file beside ``path``."""
+    import onnx
+
+    from calibration.rewrites import split_wide_filters, wide_filters
+
+    if not wide_filters(onnx.load(str(path), load_external_data=False)):
+        return path, {}
+    model = onnx.load(str(path))
+    split = split_wide_filters(model)
+    out = path.with_name(f"{path.stem}.split.onnx")
+    if large:
+        onnx.save(model, str(out), save_as_external_data=True, location=f"{out.name}.data")
+    else:
+        onnx.save(model, str(out))
+    return out, split

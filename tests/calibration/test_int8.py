@@ -174,6 +174,35 @@ def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_full_range, tm
     assert kinds == {"0": [(u8, u8)] * 5 + [(u8, s8)] * 5, "1": [(u8, s8)] * 10}
 
 
+def test_wide_filters_are_split_after_quantisation_to_the_same_logits(smoke_model, tmp_path,
+                                                                      monkeypatch):
+    """calibration.rewrites rule 7 in the job: with the limit below the smoke model's
+    widest int8 filters (3x3, 128 -> 128: 147,456 bytes) each of them is split in two
+    after quantisation, listed in the metadata, run by ORT as QLinearConv chunks and a
+    QLinearConcat, and the logits equal those of the same job without the rule."""
+    from edge.profile.node_profile import optimised_graph
+
+    opts = dict(frames=4, eval_frames=1, threads=2, latency_iters=0, fp16=False)
+    whole = quantize_int8(smoke_model.onnx, smoke_model.train_dir, tmp_path / "whole.onnx",
+                          Int8Options(**opts, split_filters=False))
+    monkeypatch.setattr("calibration.rewrites.WIDE_FILTER_BYTES", 100_000)
+    split = quantize_int8(smoke_model.onnx, smoke_model.train_dir, tmp_path / "split.onnx",
+                          Int8Options(**opts))
+    info, plain = (json.loads(read_model_header(r.path).metadata["quantization"])
+                   for r in (split, whole))
+    assert "split_filters" not in plain["cpu_speedups"]
+    wide = {n.name for n in onnx.load(str(whole.path)).graph.node if n.op_type == "Conv"
+            and n.name in info["cpu_speedups"]["split_filters"]}
+    assert len(wide) >= 4 and info["cpu_speedups"]["split_filters"] == dict.fromkeys(wide, 2)
+    ops = [n.op_type for n in optimised_graph(split.path, None).node]
+    assert ops.count("QLinearConcat") == len(wide)
+    assert ops.count("QLinearConv") == len(wide) + [
+        n.op_type for n in optimised_graph(whole.path, None).node].count("QLinearConv")
+    a, b = OrtRunner(whole.path), OrtRunner(split.path)
+    feed = _feed(a, 3)
+    assert np.array_equal(a.infer(feed)["logits"], b.infer(feed)["logits"])
+
+
 def test_calibration_table_names_graph_tensors_with_positive_ranges(int8_custom, custom):
     table = int8_custom.table
     assert {p.name for p in table.values()} == {

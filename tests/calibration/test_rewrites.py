@@ -1,5 +1,6 @@
 """calibration/rewrites.py: the ConvTranspose and mean rewrites are exact; the float and signed
-rules pick their nodes; a float pool reads the float tensor after quantisation."""
+rules pick their nodes; a float pool reads the float tensor after quantisation; wide filters
+split into chunks give ORT's very uint8 values."""
 
 from __future__ import annotations
 
@@ -16,6 +17,8 @@ from calibration.rewrites import (
     pools_after_float,
     pools_read_float,
     signed_operands,
+    split_wide_filters,
+    wide_filters,
 )
 from calibration.twin import dfm_nodes
 
@@ -244,3 +247,92 @@ def test_pools_after_float_convolutions_stay_float_and_read_the_float_tensor():
 def _run_all(model: onnx.ModelProto, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
     sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
     return sess.run(None, feed)
+
+
+def _wide_filter_model(tmp_path) -> onnx.ModelProto:
+    """A float model quantised by ``quantize_static`` (per-channel int8 weights, int32
+    biases): conv ``a`` 3x3 16 -> 256 with a bias (36,864 filter bytes), ``b`` 1x1 256 ->
+    128 (32,768), ``d`` 1x1 256 -> 96 (24,576; 96 channels make no 64-aligned halves),
+    ``c`` 3x3 16 -> 32 (4,608)."""
+    from onnxruntime.quantization import CalibrationDataReader, QuantType, quantize_static
+
+    rng = np.random.default_rng(7)
+    f = TensorProto.FLOAT
+    x = helper.make_tensor_value_info("x", f, [1, 16, 6, 7])
+    outs = [helper.make_tensor_value_info("yb", f, [1, 128, 6, 7]),
+            helper.make_tensor_value_info("yd", f, [1, 96, 6, 7]),
+            helper.make_tensor_value_info("yc", f, [1, 32, 6, 7])]
+
+    def w(*shape):
+        return (rng.standard_normal(shape) / np.sqrt(np.prod(shape[1:]))).astype(np.float32)
+
+    inits = [numpy_helper.from_array(w(256, 16, 3, 3), "wa"),
+             numpy_helper.from_array(rng.standard_normal(256).astype(np.float32), "ba"),
+             numpy_helper.from_array(w(128, 256, 1, 1), "wb"),
+             numpy_helper.from_array(w(96, 256, 1, 1), "wd"),
+             numpy_helper.from_array(w(32, 16, 3, 3), "wc")]
+    nodes = [helper.make_node("Conv", ["x", "wa", "ba"], ["a"], name="a", pads=[1] * 4),
+             helper.make_node("Relu", ["a"], ["ra"], name="relu"),
+             helper.make_node("Conv", ["ra", "wb"], ["yb"], name="b"),
+             helper.make_node("Conv", ["ra", "wd"], ["yd"], name="d"),
+             helper.make_node("Conv", ["x", "wc"], ["yc"], name="c", pads=[1] * 4)]
+    model = helper.make_model(helper.make_graph(nodes, "g", [x], outs, inits),
+                              opset_imports=[helper.make_opsetid("", 17)])
+    onnx.save(model, str(tmp_path / "float.onnx"))
+
+    class Reader(CalibrationDataReader):
+        def __init__(self):
+            self.feeds = iter([{"x": rng.standard_normal((1, 16, 6, 7)).astype(np.float32)}
+                               for _ in range(4)])
+
+        def get_next(self):
+            return next(self.feeds, None)
+
+    quantize_static(str(tmp_path / "float.onnx"), str(tmp_path / "int8.onnx"), Reader(),
+                    per_channel=True, weight_type=QuantType.QInt8,
+                    activation_type=QuantType.QUInt8,
+                    extra_options={"WeightSymmetric": True})
+    return onnx.load(str(tmp_path / "int8.onnx"))
+
+
+def test_wide_filters_split_into_chunks_that_ort_runs_to_the_same_values(tmp_path):
+    """Rule 7: the convolutions whose int8 filter exceeds the limit become their
+    output-channel chunks (the fewest powers of two within it, 64-aligned) joined by a
+    Concat; the filter, scales and bias are sliced; ORT runs the chunks as QLinearConv and
+    the Concat as QLinearConcat, and the outputs are the same uint8 values (bit-equal after
+    DequantizeLinear) as the whole convolutions'."""
+    model = _wide_filter_model(tmp_path)
+    assert wide_filters(model, 20_000) == {"a": 2, "b": 2}     # d: no aligned halves
+    assert wide_filters(model, 10_000) == {"a": 4}             # b: 4 x 32 channels
+    assert wide_filters(model, 40_000) == {} and wide_filters(model) == {}
+    split = onnx.ModelProto()
+    split.CopyFrom(model)
+    assert split_wide_filters(split, 10_000) == {"a": 4}
+    onnx.checker.check_model(split, full_check=True)
+    nodes = {n.name: n for n in split.graph.node}
+    inits = {i.name: numpy_helper.to_array(i) for i in split.graph.initializer}
+    chunks = [nodes[f"a/chunk{k}"] for k in range(4)]
+    original = {n.name: n for n in model.graph.node}["a"]
+    assert "a" not in nodes and nodes["a/concat"].output == list(original.output)
+    assert [nodes[p].op_type for p in ("a/chunk0/weight", "a/chunk0/bias")] == \
+        ["DequantizeLinear"] * 2
+    whole = {i.name: numpy_helper.to_array(i) for i in model.graph.initializer}
+    w_name = {n.output[0]: n for n in model.graph.node}[original.input[1]].input[0]
+    assert w_name not in inits                                 # the whole filter dropped
+    assert np.array_equal(np.concatenate([inits[f"a/chunk{k}/weight/0"] for k in range(4)]),
+                          whole[w_name])
+    assert all(inits[f"a/chunk{k}/weight/1"].shape == (64,) for k in range(4))
+    assert all(len(c.input) == 3 for c in chunks)               # each with its bias slice
+    so = ort.SessionOptions()
+    so.optimized_model_filepath = str(tmp_path / "optimised.onnx")
+    ort.InferenceSession(split.SerializeToString(), so, providers=["CPUExecutionProvider"])
+    ops = [n.op_type for n in onnx.load(str(tmp_path / "optimised.onnx")).graph.node]
+    assert ops.count("QLinearConv") == 4 + 3 and ops.count("QLinearConcat") == 1
+    feed = {"x": np.random.default_rng(8).standard_normal((1, 16, 6, 7)).astype(np.float32)}
+    for a, b in zip(_run_all(model, feed), _run_all(split, feed)):
+        assert np.array_equal(a, b)
+    halves = onnx.ModelProto()
+    halves.CopyFrom(model)
+    assert split_wide_filters(halves, 20_000) == {"a": 2, "b": 2}
+    for a, b in zip(_run_all(model, feed), _run_all(halves, feed)):
+        assert np.array_equal(a, b)
