@@ -74,9 +74,9 @@ class Int8Options:
             VNNI uint8 x int8 kernel instead of uint8 x uint8); None =
             ``cpu_speedups``. Only with uint8 activations and without
             ``reduce_range``.
-        split_filters: rule 7 of :mod:`calibration.rewrites`: a convolution whose
-            int8 filter is wider than the cache share it is streamed through split by
-            output channels after quantisation (exact); None = ``cpu_speedups``.
+        split_filters: rule 7 of :mod:`calibration.rewrites`: after quantisation, a
+            convolution whose int8 filter exceeds ``WIDE_FILTER_BYTES`` (16 MiB) split
+            into output-channel chunks (exact); None = ``cpu_speedups``.
         trt_version: the TensorRT version ``check-trt`` checks a tensorrt
             target against (None: the installed one, else 10.3).
         fp16: also export and measure an FP16 model (needs the checkpoint).

@@ -336,3 +336,23 @@ def test_wide_filters_split_into_chunks_that_ort_runs_to_the_same_values(tmp_pat
     assert split_wide_filters(halves, 20_000) == {"a": 2, "b": 2}
     for a, b in zip(_run_all(model, feed), _run_all(halves, feed)):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("large", [False, True])
+def test_the_int8_job_splits_a_quantised_file_into_a_new_one(tmp_path, monkeypatch, large):
+    """Rule 7's step of the INT8 job (``calibration.int8.quantize._split_filters``): a file
+    without wide filters is kept as it is; one with them is written split beside it (its
+    weights in an external-data file for a large model) and runs to the same values."""
+    from calibration.int8.quantize import _split_filters
+
+    model = _wide_filter_model(tmp_path)
+    path = tmp_path / "int8.onnx"
+    assert _split_filters(path, large) == (path, {})            # 16 MiB: nothing is wide
+    monkeypatch.setattr("calibration.rewrites.WIDE_FILTER_BYTES", 20_000)
+    out, split = _split_filters(path, large)
+    assert split == {"a": 2, "b": 2} and out == tmp_path / "int8.split.onnx"
+    assert (tmp_path / "int8.split.onnx.data").exists() == large
+    feed = {"x": np.random.default_rng(9).standard_normal((1, 16, 6, 7)).astype(np.float32)}
+    got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(None, feed)
+    for a, b in zip(_run_all(model, feed), got):
+        assert np.array_equal(a, b)
