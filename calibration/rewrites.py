@@ -539,8 +539,10 @@ def wide_filters(model: onnx.ModelProto, max_bytes: int | None = None) -> dict[s
         weight = producer.get(node.input[1])
         users = readers.get(node.output[0], [])
         bias = node.input[2] if len(node.input) > 2 else ""
-        if (not _is_init_dq(weight, inits) or int(_attr(weight, "axis", 1)) != 0
+        if (not _is_init_dq(weight, inits)
                 or inits[weight.input[0]].data_type != onnx.TensorProto.INT8
+                or (int(np.prod(inits[weight.input[1]].dims)) > 1     # per channel...
+                    and int(_attr(weight, "axis", 1)) != 0)            # ...on another axis
                 or node.output[0] in outputs or len(users) != 1
                 or users[0].op_type != "QuantizeLinear"
                 or (bias and bias not in inits and not _is_init_dq(producer.get(bias),

@@ -249,11 +249,11 @@ def _run_all(model: onnx.ModelProto, feed: dict[str, np.ndarray]) -> list[np.nda
     return sess.run(None, feed)
 
 
-def _wide_filter_model(tmp_path) -> onnx.ModelProto:
-    """A float model quantised by ``quantize_static`` (per-channel int8 weights, int32
-    biases): conv ``a`` 3x3 16 -> 256 with a bias (36,864 filter bytes), ``b`` 1x1 256 ->
-    128 (32,768), ``d`` 1x1 256 -> 96 (24,576; 96 channels make no 64-aligned halves),
-    ``c`` 3x3 16 -> 32 (4,608)."""
+def _wide_filter_model(tmp_path, per_channel: bool = True) -> onnx.ModelProto:
+    """A float model quantised by ``quantize_static`` (int8 weights, per channel or per
+    tensor, int32 biases): conv ``a`` 3x3 16 -> 256 with a bias (36,864 filter bytes),
+    ``b`` 1x1 256 -> 128 (32,768), ``d`` 1x1 256 -> 96 (24,576; 96 channels make no
+    64-aligned halves), ``c`` 3x3 16 -> 32 (4,608)."""
     from onnxruntime.quantization import CalibrationDataReader, QuantType, quantize_static
 
     rng = np.random.default_rng(7)
@@ -289,7 +289,7 @@ def _wide_filter_model(tmp_path) -> onnx.ModelProto:
             return next(self.feeds, None)
 
     quantize_static(str(tmp_path / "float.onnx"), str(tmp_path / "int8.onnx"), Reader(),
-                    per_channel=True, weight_type=QuantType.QInt8,
+                    per_channel=per_channel, weight_type=QuantType.QInt8,
                     activation_type=QuantType.QUInt8,
                     extra_options={"WeightSymmetric": True})
     return onnx.load(str(tmp_path / "int8.onnx"))
@@ -335,6 +335,11 @@ def test_wide_filters_split_into_chunks_that_ort_runs_to_the_same_values(tmp_pat
     halves.CopyFrom(model)
     assert split_wide_filters(halves, 20_000) == {"a": 2, "b": 2}
     for a, b in zip(_run_all(model, feed), _run_all(halves, feed)):
+        assert np.array_equal(a, b)
+    per_tensor = _wide_filter_model(tmp_path, per_channel=False)   # one scale, shared
+    reference = _run_all(per_tensor, feed)
+    assert split_wide_filters(per_tensor, 20_000) == {"a": 2, "b": 2}
+    for a, b in zip(reference, _run_all(per_tensor, feed)):
         assert np.array_equal(a, b)
 
 
