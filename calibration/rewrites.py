@@ -100,11 +100,13 @@ ops much slower on uint8 than on float. Seven measures, all optional
    scales and bias and the whole output's scale and zero point, joined by a
    ``Concat`` that ORT runs as a ``QLinearConcat`` of equal scales (a copy). Each
    chunk's filter stays in the cache across the slices. Measured (E, RTFNet-50,
-   320 x 480, 2 threads, AVX2 with a 32 MiB L3, ORT's profile, best of two): the
-   two layers 37.3 / 37.0 -> 32.8 / 32.7 ms (four chunks); the 9 MiB filters (3x3
-   1024 -> 1024) gained nothing from a split (8.08 vs 8.12 ms) and stay whole;
-   INT8 round-robin 610.4 -> 597.2 ms (median of 16). One thread streams alone and
-   gains nothing (65.8 ms both ways, the layer alone in a scratch benchmark).
+   320 x 480, 2 threads, AVX2 with a 32 MiB L3, ORT's profile, best of three): the
+   two layers 37.5 / 37.6 -> 33.2 / 33.3 ms (four chunks; eight: 32.7 / 33.0); the
+   9 MiB filters (3x3 1024 -> 1024) gained nothing from a split (8.08 vs 8.12 ms)
+   and stay whole; INT8 round-robin 612.4 -> 605.3 ms (median of 12,
+   ``tools/bench_int8.py --variants default,whole-filters``). One thread streams
+   alone and gains nothing (65.8 ms both ways, the layer alone in a scratch
+   benchmark).
 """
 
 from __future__ import annotations
