@@ -162,6 +162,14 @@ def _set_nodes(graph: onnx.GraphProto, nodes: list[onnx.NodeProto]) -> None:
     graph.initializer.extend(keep)
 
 
+def _set_read_nodes(graph: onnx.GraphProto, nodes: list[onnx.NodeProto]) -> None:
+    """:func:`_set_nodes` without the ``DequantizeLinear`` nodes whose output nothing
+    reads any more (a rewired quantised graph's bypassed or replaced ones)."""
+    used = {name for n in nodes for name in n.input} | {o.name for o in graph.output}
+    _set_nodes(graph, [n for n in nodes
+                       if n.op_type != "DequantizeLinear" or n.output[0] in used])
+
+
 def _use_counts(graph: onnx.GraphProto) -> dict[str, int]:
     """Tensor name -> how many node inputs read it."""
     uses: dict[str, int] = {}
@@ -491,10 +499,7 @@ def pools_read_float(model: onnx.ModelProto, pools: Collection[str]) -> list[str
             node.input[0] = q.input[0]
             rewired.append(node.name)
     if rewired:
-        used = {i for n in model.graph.node for i in n.input} | {o.name for o in
-                                                                  model.graph.output}
-        _set_nodes(model.graph, [n for n in model.graph.node if n.op_type !=
-                                 "DequantizeLinear" or n.output[0] in used])
+        _set_read_nodes(model.graph, list(model.graph.node))
     return rewired
 
 
@@ -643,7 +648,5 @@ def split_wide_filters(model: onnx.ModelProto, max_bytes: int | None = None
             parts.append(dq.output[0])
         nodes.append(helper.make_node("Concat", parts, [node.output[0]], axis=1,
                                       name=f"{node.name}/concat"))
-    used = {name for n in nodes for name in n.input} | {o.name for o in graph.output}
-    _set_nodes(graph, [n for n in nodes
-                       if n.op_type != "DequantizeLinear" or n.output[0] in used])
+    _set_read_nodes(graph, nodes)
     return picked
