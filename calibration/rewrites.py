@@ -3,9 +3,9 @@
 Measured on this project's DFM-RTFNet (``tools/bench_int8.py``): ORT CPU
 fuses ``DequantizeLinear -> Conv -> QuantizeLinear`` into ``QLinearConv``
 (VNNI int8 kernels) but has no integer ``ConvTranspose``, and runs a few
-ops much slower on uint8 than on float. Seven measures, all optional
+ops much slower on uint8 than on float. Eight measures, all optional
 (``Int8Options.cpu_speedups``; rule 4 ``Int8Options.signed_matmul``, rule 7
-``Int8Options.split_filters``):
+``Int8Options.split_filters``, rule 8 ``Int8Options.qlinear_dfm``):
 
 1. **ConvTranspose k2 s2 -> 1x1 Conv + a 2x2 pixel shuffle** (exact). The
    decoder's upsampling ``ConvTranspose`` (kernel 2, stride 2, no padding,
@@ -107,6 +107,18 @@ ops much slower on uint8 than on float. Seven measures, all optional
    ``tools/bench_int8.py --variants default,whole-filters``). One thread streams
    alone and gains nothing (65.8 ms both ways, the layer alone in a scratch
    benchmark).
+8. **The dfm node reads and writes the quantised tensors** (exact; on the
+   quantised QDQ graph, :func:`fuse_qlinear_dfm`). A ``dfm`` node runs float: the
+   quantiser leaves ``DequantizeLinear`` (F_r) -> ``DynamicChannelwiseConv`` ->
+   ``QuantizeLinear`` (F'), which ORT runs as three nodes, writing and reading two
+   float tensors of the fusion's size. The native library's
+   ``QLinearDynamicChannelwiseConv`` (``kernels/csrc/dynamic_channelwise_conv.cc``;
+   ONNX's QLinear input order: X, x_scale, x_zero_point, W, y_scale, y_zero_point)
+   dequantises F_r as it fills its tile and quantises each output block as it
+   writes it, with ORT's own DequantizeLinear / QuantizeLinear arithmetic and the
+   float kernel's summation order, so F' is bit-equal to the three nodes' (tested
+   against ORT for uint8 / int8 in and out). Per-tensor scales and zero points only;
+   the kernels W stay float (rule 3).
 """
 
 from __future__ import annotations
@@ -118,15 +130,19 @@ import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
-__all__ = ["WIDE_FILTER_BYTES", "CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes",
-           "fold_mixture_norm", "mean_to_global_pool", "pools_after_float", "pools_read_float",
-           "signed_operands", "split_wide_filters", "wide_filters"]
+__all__ = ["QLINEAR_DFM_OP", "WIDE_FILTER_BYTES", "CpuRewrite", "convtranspose_to_shuffle",
+           "cpu_float_nodes", "fold_mixture_norm", "fuse_qlinear_dfm", "mean_to_global_pool",
+           "pools_after_float", "pools_read_float", "qlinear_dfm_nodes", "signed_operands",
+           "split_wide_filters", "wide_filters"]
 
 #: Rule 7 splits an int8 filter larger than this (half a 32 MiB L3; RTFNet-50's 9 MiB
 #: filters gained nothing from a split).
 WIDE_FILTER_BYTES = 16 * 2**20
 #: Rule 7's chunks are multiples of this many output channels (MLAS's AVX-512 block).
 _CHUNK_ALIGN = 64
+#: Rule 8's node (domain ``dfm``), registered by the native op library.
+QLINEAR_DFM_OP = "QLinearDynamicChannelwiseConv"
+_EIGHT_BIT = (onnx.TensorProto.UINT8, onnx.TensorProto.INT8)
 
 
 @dataclasses.dataclass
@@ -650,3 +666,121 @@ def split_wide_filters(model: onnx.ModelProto, max_bytes: int | None = None
                                       name=f"{node.name}/concat"))
     _set_read_nodes(graph, nodes)
     return picked
+
+
+def _per_tensor_params(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto]) -> bool:
+    """Whether a Q / DQ node's scale and zero point are one-value initializers, the zero
+    point 8-bit."""
+    if len(node.input) < 3 or not all(name in inits for name in node.input[1:3]):
+        return False
+    scale, zero = inits[node.input[1]], inits[node.input[2]]
+    return (int(np.prod(scale.dims)) == 1 and int(np.prod(zero.dims)) == 1
+            and scale.data_type == onnx.TensorProto.FLOAT and zero.data_type in _EIGHT_BIT)
+
+
+@dataclasses.dataclass(frozen=True)
+class _QuantisedDfm:
+    """Rule 8's match: the dfm node, its input's DequantizeLinear, the reshapes between
+    it and the QuantizeLinear (in order), and that QuantizeLinear."""
+
+    dfm: onnx.NodeProto
+    dq: onnx.NodeProto
+    reshapes: tuple[onnx.NodeProto, ...]
+    q: onnx.NodeProto
+
+
+def _quantised_dfms(model: onnx.ModelProto) -> list[_QuantisedDfm]:
+    """Rule 8's matches in graph order (:func:`qlinear_dfm_nodes`)."""
+    from calibration.twin import DFM_DOMAIN, DFM_OP
+
+    graph = model.graph
+    inits = {i.name: i for i in graph.initializer}
+    producer = {o: n for n in graph.node for o in n.output}
+    readers: dict[str, list[onnx.NodeProto]] = {}
+    for node in graph.node:
+        for name in node.input:
+            readers.setdefault(name, []).append(node)
+    outputs = {o.name for o in graph.output}
+
+    def only_reader(name: str) -> onnx.NodeProto | None:
+        users = readers.get(name, [])
+        return users[0] if len(users) == 1 and name not in outputs else None
+
+    found = []
+    for node in graph.node:
+        if node.op_type != DFM_OP or node.domain != DFM_DOMAIN:
+            continue
+        dq = producer.get(node.input[0])
+        if dq is None or dq.op_type != "DequantizeLinear" or not _per_tensor_params(dq, inits):
+            continue
+        reshapes: list[onnx.NodeProto] = []
+        user = only_reader(node.output[0])
+        while user is not None and user.op_type in _RESHAPES and user.input[0] == (
+                reshapes[-1].output[0] if reshapes else node.output[0]):
+            reshapes.append(user)
+            user = only_reader(user.output[0])
+        if (user is not None and user.op_type == "QuantizeLinear"
+                and _per_tensor_params(user, inits)):
+            found.append(_QuantisedDfm(node, dq, tuple(reshapes), user))
+    return found
+
+
+def qlinear_dfm_nodes(model: onnx.ModelProto) -> list[str]:
+    """Rule 8's ``dfm`` nodes of a quantised (QDQ) graph, by name.
+
+    Picked: a ``DynamicChannelwiseConv`` (domain ``dfm``) whose X is a
+    ``DequantizeLinear`` and whose output reaches a ``QuantizeLinear`` through nothing but
+    :data:`_RESHAPES` (the quantiser puts the Q after the reshape of ``W2 F'``), each
+    tensor on the way read by the next node only and no graph output; both Q and DQ with
+    one-value initializer scales and 8-bit zero points. Reads the graph only: ``model``
+    may be loaded without its external data.
+    """
+    return [m.dfm.name for m in _quantised_dfms(model)]
+
+
+def fuse_qlinear_dfm(model: onnx.ModelProto) -> list[str]:
+    """Rule 8 on a quantised (QDQ) graph, in place: each of :func:`qlinear_dfm_nodes` with
+    its ``QuantizeLinear`` becomes one ``QLinearDynamicChannelwiseConv`` (the dfm node's
+    name and attributes) reading the ``DequantizeLinear``'s input, scale and zero point,
+    W, and the ``QuantizeLinear``'s scale and zero point. Without reshapes it writes the
+    Q's output; otherwise ``<dfm output>/quantised``, and the reshapes (exact on the
+    8-bit values: per-tensor parameters) carry it to the Q's output. The
+    ``DequantizeLinear`` goes where nothing else reads it; the value_info of the float
+    tensors that are now 8-bit or gone is dropped. Graph only: the model may be loaded
+    without its external data.
+
+    Returns:
+        The rewritten dfm nodes' names (empty: nothing changed).
+    """
+    from calibration.twin import DFM_DOMAIN
+
+    matches = _quantised_dfms(model)
+    if not matches:
+        return []
+    graph = model.graph
+    by_dfm = {m.dfm.name: m for m in matches}
+    dropped = {m.q.name for m in matches}
+    stale = {t for m in matches for n in (m.dfm, *m.reshapes) for t in n.output}
+    nodes: list[onnx.NodeProto] = []
+    for node in graph.node:
+        if node.name in dropped:
+            continue
+        m = by_dfm.get(node.name)
+        if m is None:
+            nodes.append(node)
+            continue
+        out = f"{node.output[0]}/quantised" if m.reshapes else m.q.output[0]
+        fused = helper.make_node(QLINEAR_DFM_OP,
+                                 [*m.dq.input[:3], node.input[1], *m.q.input[1:3]], [out],
+                                 name=node.name, domain=DFM_DOMAIN)
+        fused.attribute.extend(node.attribute)
+        nodes.append(fused)
+        for k, r in enumerate(m.reshapes):          # the same nodes, now on 8-bit values
+            r.input[0] = m.reshapes[k - 1].output[0] if k else out
+        if m.reshapes:
+            m.reshapes[-1].output[0] = m.q.output[0]
+    keep = [v for v in graph.value_info if v.name not in stale]
+    del graph.value_info[:]
+    graph.value_info.extend(keep)
+    _set_read_nodes(graph, nodes)
+    return [m.dfm.name for m in matches]

@@ -34,7 +34,8 @@ The route, step by step:
    the graph first gets the exact rewrites and float rules of
    :mod:`calibration.rewrites` that make ORT's CPU kernels fast, and the
    quantised graph its wide filters split by output channels (rule 7,
-   ``split_filters``).
+   ``split_filters``) and each ``DequantizeLinear -> dfm -> QuantizeLinear`` one
+   ``QLinearDynamicChannelwiseConv`` node (rule 8, ``qlinear_dfm``).
 5. **Float islands** (``exclude``): node names, and the keywords ``first``
    (the convolutions reading the network inputs), ``last`` (the
    (transposed) convolutions nearest the logits) and ``generators`` (each

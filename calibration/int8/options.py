@@ -77,6 +77,9 @@ class Int8Options:
         split_filters: rule 7 of :mod:`calibration.rewrites`: after quantisation, a
             convolution whose int8 filter exceeds ``WIDE_FILTER_BYTES`` (16 MiB) split
             into output-channel chunks (exact); None = ``cpu_speedups``.
+        qlinear_dfm: rule 8 of :mod:`calibration.rewrites`: after quantisation, each
+            ``DequantizeLinear -> dfm -> QuantizeLinear`` one
+            ``QLinearDynamicChannelwiseConv`` node (exact); None = ``cpu_speedups``.
         trt_version: the TensorRT version ``check-trt`` checks a tensorrt
             target against (None: the installed one, else 10.3).
         fp16: also export and measure an FP16 model (needs the checkpoint).
@@ -99,6 +102,7 @@ class Int8Options:
     cpu_speedups: bool | None = None
     signed_matmul: bool | None = None
     split_filters: bool | None = None
+    qlinear_dfm: bool | None = None
     trt_version: str | None = None
     fp16: bool = True
     threads: int | None = None
@@ -116,7 +120,7 @@ class Int8Options:
             from edge.profile.environment import int8_pairs_saturate
 
             object.__setattr__(self, "reduce_range", not trt and int8_pairs_saturate())
-        for name in ("signed_matmul", "split_filters"):
+        for name in ("signed_matmul", "split_filters", "qlinear_dfm"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, self.cpu_speedups)
         if trt and (self.activation_type != "int8" or not self.symmetric_activations

@@ -147,6 +147,8 @@ class Quantised:
         agreement: its argmax agreement with FP32 on the calibration frames.
         split: the convolutions split by output channels -> their chunk counts (rule 7
             of :mod:`calibration.rewrites`, after the level was chosen: exact).
+        qlinear_dfm: the dfm nodes that read and write the quantised tensors (rule 8,
+            likewise).
     """
 
     path: Path
@@ -157,6 +159,7 @@ class Quantised:
     agreement: float
     signed: list[str] = dataclasses.field(default_factory=list)
     split: dict[str, int] = dataclasses.field(default_factory=dict)
+    qlinear_dfm: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def float_nodes(self) -> list[str]:
@@ -218,26 +221,35 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
         chosen = level
         if agreed >= opts.min_agreement:
             break
-    candidate, split = (_split_filters(candidate, large) if opts.split_filters
-                        else (candidate, {}))
-    return Quantised(candidate, ranges, chosen, always, excluded, agreed, signed, split)
+    candidate, split, fused = _exact_rewrites(candidate, large, opts)
+    return Quantised(candidate, ranges, chosen, always, excluded, agreed, signed, split, fused)
 
 
-def _split_filters(path: Path, large: bool) -> tuple[Path, dict[str, int]]:
-    """Rule 7 of :mod:`calibration.rewrites` on the quantised model at ``path``: (the
-    model to keep, the split convolutions -> chunk counts). The weights are loaded only
-    where a filter is wide; the result goes to a new file beside ``path``."""
+def _exact_rewrites(path: Path, large: bool, opts: Int8Options
+                    ) -> tuple[Path, dict[str, int], list[str]]:
+    """Rules 7 and 8 of :mod:`calibration.rewrites` (as ``opts`` asks) on the quantised
+    model at ``path``: (the model to keep, the split convolutions -> chunk counts, the dfm
+    nodes made QLinear). Both are exact, so they follow the level's choice. The model is
+    loaded whole only where one applies; the result goes to a new file beside ``path``."""
     import onnx
 
-    from calibration.rewrites import split_wide_filters, wide_filters
+    from calibration.rewrites import (
+        fuse_qlinear_dfm,
+        qlinear_dfm_nodes,
+        split_wide_filters,
+        wide_filters,
+    )
 
-    if not wide_filters(onnx.load(str(path), load_external_data=False)):
-        return path, {}
+    head = onnx.load(str(path), load_external_data=False)
+    if not ((opts.split_filters and wide_filters(head))
+            or (opts.qlinear_dfm and qlinear_dfm_nodes(head))):
+        return path, {}, []
     model = onnx.load(str(path))
-    split = split_wide_filters(model)
-    out = path.with_name(f"{path.stem}.split.onnx")
+    split = split_wide_filters(model) if opts.split_filters else {}
+    fused = fuse_qlinear_dfm(model) if opts.qlinear_dfm else []
+    out = path.with_name(f"{path.stem}.rewritten.onnx")
     if large:
         onnx.save(model, str(out), save_as_external_data=True, location=f"{out.name}.data")
     else:
         onnx.save(model, str(out))
-    return out, split
+    return out, split, fused

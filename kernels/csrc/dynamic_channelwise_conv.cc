@@ -12,6 +12,27 @@
 //   r = (K-1)/2, zero padding r*d, channel c uses kernel group g = c / (C/G):
 //   Y[n,c,h,w] = sum_{i,j} X[n, c, h+(i-r)d, w+(j-r)d] * W[n, g*K*K + i*K + j, h, w]
 //
+// QLinearDynamicChannelwiseConv (same domain and version): the same convolution
+// between quantised tensors, in ONNX's QLinear convention (QLinearConv,
+// QLinearAdd), so an INT8 model's DequantizeLinear -> DynamicChannelwiseConv ->
+// QuantizeLinear becomes one node (calibration/rewrites.py rule 8):
+//
+//   inputs   X (N, C, H, W) uint8 or int8, x_scale (float32, one value > 0),
+//            x_zero_point (X's type, one value), W (N, G*K*K, H, W) float32,
+//            y_scale (float32, one value > 0), y_zero_point (Y's type, one value)
+//   output   Y (N, C, H, W) uint8 or int8 (y_zero_point's type)
+//   attrs    kernel_size, dilation, as above
+//
+//   Y = saturate(round_half_even(conv(DQ(X), W) / y_scale) + y_zero_point),
+//   DQ(X) = float(int(X) - x_zero_point) * x_scale,
+//
+// with ONNX Runtime's own DequantizeLinear / QuantizeLinear arithmetic (MLAS: one
+// product, one division, the clamp before the rounding, NaN to the lowest value),
+// and the float convolution the float kernel computes, in its summation order: so Y
+// equals DQ -> DynamicChannelwiseConv -> QuantizeLinear run by ORT bit for bit.
+// The tile is dequantised as it is filled; W is read in place; each channel's
+// output block is computed in float and quantised as it is written.
+//
 // Why the plain C API (OrtCustomOp filled by hand) rather than the C++ API or
 // the lite custom-op API: the C++ wrappers report errors by throwing
 // Ort::Exception, and an exception must not cross the C ABI into ONNX
@@ -67,7 +88,9 @@
 #include <cstdint>
 #include <cstring>
 #include <mutex>
+#include <initializer_list>
 #include <new>
+#include <type_traits>
 #include <string>
 #include <vector>
 
@@ -79,6 +102,7 @@ static_assert(ORT_API_VERSION >= kApiVersion,
 
 constexpr const char* kDomain = "dfm";
 constexpr const char* kOpName = "DynamicChannelwiseConv";
+constexpr const char* kQOpName = "QLinearDynamicChannelwiseConv";
 
 const OrtApi* g_api = nullptr;
 
@@ -217,6 +241,11 @@ struct Problem {
   const void* w = nullptr;
   void* y = nullptr;
   bool half = false;
+  // QLinearDynamicChannelwiseConv: X and Y are 8-bit with these parameters
+  bool quant = false;
+  bool x_signed = false, y_signed = false;
+  float x_scale = 1.0f, y_scale = 1.0f;
+  int32_t x_zero = 0, y_zero = 0;
   std::atomic<bool> failed{false};
 
   int64_t units() const { return batch * groups * blocks; }
@@ -224,11 +253,42 @@ struct Problem {
   int64_t tile_rows() const { return rows + 2 * pad; }
 };
 
+// One row of 8-bit values dequantised as ORT's DequantizeLinear does:
+// float(int(x) - zero) * scale (exact difference, one rounding).
+template <typename T>
+DFM_INLINE void DequantizeRow(const T* DFM_RESTRICT src, float* DFM_RESTRICT dst, int64_t n,
+                              float scale, int32_t zero) {
+  for (int64_t i = 0; i < n; ++i) {
+    dst[i] = static_cast<float>(static_cast<int32_t>(src[i]) - zero) * scale;
+  }
+}
+
+// One float row quantised as ORT's QuantizeLinear (MLAS) does: y / scale, clamped
+// to [lowest - zero, highest - zero] with NaN to the lower bound (MAXPS's rule),
+// rounded half to even, plus zero.
+template <typename T>
+DFM_INLINE void QuantizeRow(const float* DFM_RESTRICT src, T* DFM_RESTRICT dst, int64_t n,
+                            float scale, int32_t zero) {
+  constexpr float kLowest = std::is_signed<T>::value ? -128.0f : 0.0f;
+  constexpr float kHighest = std::is_signed<T>::value ? 127.0f : 255.0f;
+  const float lo = kLowest - static_cast<float>(zero);
+  const float hi = kHighest - static_cast<float>(zero);
+  for (int64_t i = 0; i < n; ++i) {
+    float v = src[i] / scale;
+    v = v > lo ? v : lo;
+    v = v < hi ? v : hi;
+    dst[i] = static_cast<T>(static_cast<int32_t>(std::nearbyint(v)) + zero);
+  }
+}
+
 // Copies rows [row0, row0 + nrows) of one (H, W) plane into a zero-padded
-// float tile of width W + 2*pad; rows outside [0, H) become zero rows.
+// float tile of width W + 2*pad; rows outside [0, H) become zero rows. 8-bit
+// planes are dequantised with (scale, zero) on the way (padding stays 0.0, the
+// zero padding of the dequantised tensor).
 template <typename T>
 DFM_INLINE void FillTile(float* DFM_RESTRICT tile, const T* DFM_RESTRICT plane, int64_t height,
-                         int64_t width, int64_t row0, int64_t nrows, int64_t pad) {
+                         int64_t width, int64_t row0, int64_t nrows, int64_t pad,
+                         float scale = 1.0f, int32_t zero = 0) {
   const int64_t tw = width + 2 * pad;
   for (int64_t t = 0; t < nrows; ++t) {
     float* DFM_RESTRICT dst = tile + t * tw;
@@ -243,6 +303,8 @@ DFM_INLINE void FillTile(float* DFM_RESTRICT tile, const T* DFM_RESTRICT plane, 
     float* DFM_RESTRICT mid = dst + pad;
     if constexpr (sizeof(T) == sizeof(float)) {
       std::memcpy(mid, src, static_cast<size_t>(width) * sizeof(float));
+    } else if constexpr (sizeof(T) == 1) {
+      DequantizeRow(src, mid, width, scale, zero);
     } else {
       HalfRowToFloat(src, mid, width);
     }
@@ -370,6 +432,38 @@ DFM_HOT void UnitF16(const Problem& p, int64_t unit, float* tile, float* wbuf, f
   }
 }
 
+// 8-bit unit (QLinearDynamicChannelwiseConv): W rows read in place as in UnitF32,
+// each channel's tile dequantised as it is filled, its float row block quantised
+// as it is written.
+template <typename TX, typename TY>
+DFM_INLINE void UnitQTyped(const Problem& p, int64_t unit, float* tile, float* ybuf) {
+  const UnitIndex u = Locate(p, unit);
+  const int64_t plane = p.height * p.width;
+  const int64_t kk = p.k * p.k;
+  const int64_t c0 = u.g * p.per_group;
+  const int64_t block = u.nrows * p.width;
+  const TX* x = static_cast<const TX*>(p.x) + (u.n * p.channels + c0) * plane;
+  const float* w = static_cast<const float*>(p.w) + (u.n * p.groups + u.g) * kk * plane +
+                   u.row0 * p.width;
+  TY* y = static_cast<TY*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width;
+  const int64_t tile_w = p.tile_width();
+  for (int64_t ci = 0; ci < p.per_group; ++ci) {
+    FillTile(tile, x + ci * plane, p.height, p.width, u.row0 - p.pad, u.nrows + 2 * p.pad, p.pad,
+             p.x_scale, p.x_zero);
+    Block(tile, tile_w, w, plane, p.width, ybuf, p.width, u.nrows, p.width, p.dilation, p.k);
+    QuantizeRow(ybuf, y + ci * plane, block, p.y_scale, p.y_zero);
+  }
+}
+
+DFM_HOT void UnitQ(const Problem& p, int64_t unit, float* tile, float* ybuf) {
+  if (p.x_signed) {
+    if (p.y_signed) return UnitQTyped<int8_t, int8_t>(p, unit, tile, ybuf);
+    return UnitQTyped<int8_t, uint8_t>(p, unit, tile, ybuf);
+  }
+  if (p.y_signed) return UnitQTyped<uint8_t, int8_t>(p, unit, tile, ybuf);
+  return UnitQTyped<uint8_t, uint8_t>(p, unit, tile, ybuf);
+}
+
 // Per-thread scratch, grown on demand and kept for the thread's lifetime.
 struct Scratch {
   std::vector<float> tile, wbuf, ybuf;
@@ -388,6 +482,10 @@ void RunUnit(void* data, size_t unit) noexcept {
       if (scratch.ybuf.size() < block) scratch.ybuf.resize(block);
       UnitF16(*p, static_cast<int64_t>(unit), scratch.tile.data(), scratch.wbuf.data(),
               scratch.ybuf.data());
+    } else if (p->quant) {
+      const auto block = static_cast<size_t>(p->rows * p->width);
+      if (scratch.ybuf.size() < block) scratch.ybuf.resize(block);
+      UnitQ(*p, static_cast<int64_t>(unit), scratch.tile.data(), scratch.ybuf.data());
     } else {
       UnitF32(*p, static_cast<int64_t>(unit), scratch.tile.data());
     }
@@ -396,12 +494,13 @@ void RunUnit(void* data, size_t unit) noexcept {
   }
 }
 
-// Rows per work unit: large blocks for G = C (nothing to reuse, fewer tile
-// borders), about 2048 pixels when a group's W block is reused across its
+// Rows per work unit: large blocks for float32 with G = C (nothing to reuse, fewer
+// tile borders), about 2048 pixels (also for float16 and 8-bit, whose float output
+// block is a per-thread buffer) when a group's W block is reused across its
 // channels (K*K*2048 floats stay in L2), and at least 16 units when the shape
 // allows so the thread pool can balance them.
 void ChooseBlocks(Problem& p) {
-  const int64_t target = (p.per_group == 1 && !p.half) ? 16384 : 2048;
+  const int64_t target = (p.per_group == 1 && !p.half && !p.quant) ? 16384 : 2048;
   int64_t rows = std::max<int64_t>(1, std::min(p.height, target / std::max<int64_t>(1, p.width)));
   auto blocks_for = [&](int64_t r) { return (p.height + r - 1) / r; };
   while (rows > 1 && p.batch * p.groups * blocks_for(rows) < 16) rows = (rows + 1) / 2;
@@ -412,8 +511,8 @@ void ChooseBlocks(Problem& p) {
 // ---------------------------------------------------------------------------
 // ORT plumbing.
 
-OrtStatus* Fail(OrtErrorCode code, const std::string& message) {
-  return g_api->CreateStatus(code, (std::string(kOpName) + ": " + message).c_str());
+OrtStatus* Fail(OrtErrorCode code, const std::string& message, const char* op = kOpName) {
+  return g_api->CreateStatus(code, (std::string(op) + ": " + message).c_str());
 }
 
 std::string ShapeText(const std::vector<int64_t>& dims) {
@@ -469,14 +568,21 @@ struct Kernel {
   int64_t dilation = 1;
   bool half = false;
   bool cuda = false;  // registered for CUDAExecutionProvider: X, W, Y are device pointers
+  bool quant = false;  // QLinearDynamicChannelwiseConv
 };
 
 constexpr const char* kCpuProvider = "CPUExecutionProvider";
 constexpr const char* kCudaProvider = "CUDAExecutionProvider";
+constexpr size_t kMaxInputs = 6;
 
+// One registered kernel: the op's name, its element type per input and of its
+// output, and its provider.
 struct OpDef {
   OrtCustomOp op;
-  ONNXTensorElementDataType type;
+  const char* name;
+  size_t inputs;
+  ONNXTensorElementDataType input[kMaxInputs];
+  ONNXTensorElementDataType output;
   const char* provider;
 };
 
@@ -500,8 +606,10 @@ OrtStatus* ORT_API_CALL CreateKernel(const OrtCustomOp* op, const OrtApi*, const
     auto* kern = new Kernel;
     kern->k = k;
     kern->dilation = dilation;
-    kern->half = reinterpret_cast<const OpDef*>(op)->type == ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16;
-    kern->cuda = reinterpret_cast<const OpDef*>(op)->provider == kCudaProvider;
+    const auto* def = reinterpret_cast<const OpDef*>(op);
+    kern->half = def->input[0] == ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16;
+    kern->cuda = def->provider == kCudaProvider;
+    kern->quant = std::strcmp(def->name, kQOpName) == 0;
     *kernel = kern;
     return nullptr;
   } catch (const std::bad_alloc&) {
@@ -529,6 +637,68 @@ OrtStatus* LaunchCuda(const Problem&, OrtKernelContext*) {
 }
 #endif
 
+// The shape checks both ops share; on success `p` holds the problem's sizes.
+OrtStatus* CheckShapes(const Kernel& kern, const std::vector<int64_t>& xd,
+                       const std::vector<int64_t>& wd, Problem* p) {
+  const char* op = kern.quant ? kQOpName : kOpName;
+  if (xd.size() != 4) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "input X must be 4-D (N, C, H, W), got shape " + ShapeText(xd), op);
+  }
+  if (wd.size() != 4) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "input W must be 4-D (N, G*K*K, H, W), got shape " + ShapeText(wd), op);
+  }
+  const int64_t kk = kern.k * kern.k;
+  if (wd[0] != xd[0]) {
+    return Fail(ORT_INVALID_ARGUMENT, "batch mismatch: X " + ShapeText(xd) + " has N=" +
+                                          std::to_string(xd[0]) + ", W " + ShapeText(wd) +
+                                          " has N=" + std::to_string(wd[0]), op);
+  }
+  if (wd[2] != xd[2] || wd[3] != xd[3]) {
+    return Fail(ORT_INVALID_ARGUMENT, "spatial size mismatch: X " + ShapeText(xd) + " is " +
+                                          std::to_string(xd[2]) + "x" + std::to_string(xd[3]) +
+                                          ", W " + ShapeText(wd) + " is " +
+                                          std::to_string(wd[2]) + "x" + std::to_string(wd[3]), op);
+  }
+  if (wd[1] % kk != 0 || wd[1] == 0) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "W has " + std::to_string(wd[1]) +
+                    " channels, not a positive multiple of kernel_size^2 = " + std::to_string(kk) +
+                    " (W must be (N, G*K*K, H, W) with K = kernel_size = " +
+                    std::to_string(kern.k) + ")", op);
+  }
+  const int64_t groups = wd[1] / kk;
+  if (xd[1] % groups != 0) {
+    return Fail(ORT_INVALID_ARGUMENT,
+                "X has C=" + std::to_string(xd[1]) + " channels, not divisible by the G=" +
+                    std::to_string(groups) + " kernel groups of W (" + std::to_string(wd[1]) +
+                    " channels / kernel_size^2 " + std::to_string(kk) + ")", op);
+  }
+  p->batch = xd[0];
+  p->channels = xd[1];
+  p->height = xd[2];
+  p->width = xd[3];
+  p->groups = groups;
+  p->per_group = xd[1] / groups;
+  p->k = kern.k;
+  p->dilation = kern.dilation;
+  p->pad = (kern.k - 1) / 2 * kern.dilation;
+  p->half = kern.half;
+  return nullptr;
+}
+
+// Runs the work units on ORT's intra-op pool.
+OrtStatus* RunUnits(Problem& p, OrtKernelContext* ctx) {
+  ChooseBlocks(p);
+  if (OrtStatus* s = g_api->KernelContext_ParallelFor(ctx, RunUnit, static_cast<size_t>(p.units()),
+                                                      0, &p)) {
+    return s;
+  }
+  if (p.failed.load()) return Fail(ORT_FAIL, "out of memory for the per-thread scratch buffers");
+  return nullptr;
+}
+
 OrtStatus* Compute(const Kernel& kern, OrtKernelContext* ctx) {
   size_t count = 0;
   if (OrtStatus* s = g_api->KernelContext_GetInputCount(ctx, &count)) return s;
@@ -546,56 +716,13 @@ OrtStatus* Compute(const Kernel& kern, OrtKernelContext* ctx) {
   if (xt != want || wt != want) {
     return Fail(ORT_INVALID_ARGUMENT, "X and W must both be float32 or both float16");
   }
-  if (xd.size() != 4) {
-    return Fail(ORT_INVALID_ARGUMENT,
-                "input X must be 4-D (N, C, H, W), got shape " + ShapeText(xd));
-  }
-  if (wd.size() != 4) {
-    return Fail(ORT_INVALID_ARGUMENT,
-                "input W must be 4-D (N, G*K*K, H, W), got shape " + ShapeText(wd));
-  }
-  const int64_t kk = kern.k * kern.k;
-  if (wd[0] != xd[0]) {
-    return Fail(ORT_INVALID_ARGUMENT, "batch mismatch: X " + ShapeText(xd) + " has N=" +
-                                          std::to_string(xd[0]) + ", W " + ShapeText(wd) +
-                                          " has N=" + std::to_string(wd[0]));
-  }
-  if (wd[2] != xd[2] || wd[3] != xd[3]) {
-    return Fail(ORT_INVALID_ARGUMENT, "spatial size mismatch: X " + ShapeText(xd) + " is " +
-                                          std::to_string(xd[2]) + "x" + std::to_string(xd[3]) +
-                                          ", W " + ShapeText(wd) + " is " +
-                                          std::to_string(wd[2]) + "x" + std::to_string(wd[3]));
-  }
-  if (wd[1] % kk != 0 || wd[1] == 0) {
-    return Fail(ORT_INVALID_ARGUMENT,
-                "W has " + std::to_string(wd[1]) +
-                    " channels, not a positive multiple of kernel_size^2 = " + std::to_string(kk) +
-                    " (W must be (N, G*K*K, H, W) with K = kernel_size = " +
-                    std::to_string(kern.k) + ")");
-  }
-  const int64_t groups = wd[1] / kk;
-  if (xd[1] % groups != 0) {
-    return Fail(ORT_INVALID_ARGUMENT,
-                "X has C=" + std::to_string(xd[1]) + " channels, not divisible by the G=" +
-                    std::to_string(groups) + " kernel groups of W (" + std::to_string(wd[1]) +
-                    " channels / kernel_size^2 " + std::to_string(kk) + ")");
-  }
+  Problem p;
+  if (OrtStatus* s = CheckShapes(kern, xd, wd, &p)) return s;
 
   OrtValue* yv = nullptr;
   if (OrtStatus* s = g_api->KernelContext_GetOutput(ctx, 0, xd.data(), xd.size(), &yv)) return s;
   if (xd[0] == 0 || xd[1] == 0 || xd[2] == 0 || xd[3] == 0) return nullptr;
 
-  Problem p;
-  p.batch = xd[0];
-  p.channels = xd[1];
-  p.height = xd[2];
-  p.width = xd[3];
-  p.groups = groups;
-  p.per_group = xd[1] / groups;
-  p.k = kern.k;
-  p.dilation = kern.dilation;
-  p.pad = (kern.k - 1) / 2 * kern.dilation;
-  p.half = kern.half;
   void* xdata = nullptr;
   void* wdata = nullptr;
   if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(xv), &xdata)) return s;
@@ -604,19 +731,102 @@ OrtStatus* Compute(const Kernel& kern, OrtKernelContext* ctx) {
   p.x = xdata;
   p.w = wdata;
   if (kern.cuda) return LaunchCuda(p, ctx);
-  ChooseBlocks(p);
+  return RunUnits(p, ctx);
+}
 
-  if (OrtStatus* s = g_api->KernelContext_ParallelFor(ctx, RunUnit, static_cast<size_t>(p.units()),
-                                                      0, &p)) {
-    return s;
+bool IsEightBit(ONNXTensorElementDataType t) {
+  return t == ONNX_TENSOR_ELEMENT_DATA_TYPE_UINT8 || t == ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
+}
+
+// A scale or zero point: one value of `want` (rank 0, or any rank with one element).
+OrtStatus* ScalarInput(OrtKernelContext* ctx, size_t index, const char* name,
+                       ONNXTensorElementDataType want, const void** data) {
+  const OrtValue* v = nullptr;
+  std::vector<int64_t> dims;
+  ONNXTensorElementDataType t{};
+  if (OrtStatus* s = InputInfo(ctx, index, &v, &dims, &t)) return s;
+  int64_t count = 1;
+  for (int64_t d : dims) count *= d;
+  if (count != 1) {
+    return Fail(ORT_INVALID_ARGUMENT, std::string(name) + " must hold one value (per-tensor "
+                                      "quantisation), got shape " + ShapeText(dims), kQOpName);
   }
-  if (p.failed.load()) return Fail(ORT_FAIL, "out of memory for the per-thread scratch buffers");
+  if (t != want) {
+    return Fail(ORT_INVALID_ARGUMENT, std::string(name) + " has the wrong element type " +
+                                          "(scales float32, zero points the type of X or Y)", kQOpName);
+  }
+  void* ptr = nullptr;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(v), &ptr)) return s;
+  *data = ptr;
   return nullptr;
+}
+
+int32_t ZeroValue(const void* data, bool is_signed) {
+  return is_signed ? static_cast<int32_t>(*static_cast<const int8_t*>(data))
+                   : static_cast<int32_t>(*static_cast<const uint8_t*>(data));
+}
+
+// QLinearDynamicChannelwiseConv (header comment): X, x_scale, x_zero_point, W,
+// y_scale, y_zero_point -> Y.
+OrtStatus* ComputeQ(const Kernel& kern, OrtKernelContext* ctx) {
+  size_t count = 0;
+  if (OrtStatus* s = g_api->KernelContext_GetInputCount(ctx, &count)) return s;
+  if (count != 6) {
+    return Fail(ORT_INVALID_ARGUMENT, "expects 6 inputs (X, x_scale, x_zero_point, "
+                                      "W, y_scale, y_zero_point), got " + std::to_string(count), kQOpName);
+  }
+  const OrtValue* xv = nullptr;
+  const OrtValue* wv = nullptr;
+  std::vector<int64_t> xd, wd;
+  ONNXTensorElementDataType xt{}, wt{};
+  if (OrtStatus* s = InputInfo(ctx, 0, &xv, &xd, &xt)) return s;
+  if (OrtStatus* s = InputInfo(ctx, 3, &wv, &wd, &wt)) return s;
+  if (!IsEightBit(xt) || wt != ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT) {
+    return Fail(ORT_INVALID_ARGUMENT, "X must be uint8 or int8 and W float32", kQOpName);
+  }
+  // Y's type is y_zero_point's (the QLinear convention)
+  const OrtValue* zyv = nullptr;
+  std::vector<int64_t> zyd;
+  ONNXTensorElementDataType yt{};
+  if (OrtStatus* s = InputInfo(ctx, 5, &zyv, &zyd, &yt)) return s;
+  if (!IsEightBit(yt)) {
+    return Fail(ORT_INVALID_ARGUMENT, "y_zero_point must be uint8 or int8", kQOpName);
+  }
+  const void *sx = nullptr, *zx = nullptr, *sy = nullptr, *zy = nullptr;
+  if (OrtStatus* s = ScalarInput(ctx, 1, "x_scale", ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, &sx)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 2, "x_zero_point", xt, &zx)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 4, "y_scale", ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, &sy)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 5, "y_zero_point", yt, &zy)) return s;
+  Problem p;
+  if (OrtStatus* s = CheckShapes(kern, xd, wd, &p)) return s;
+  p.quant = true;
+  p.x_signed = xt == ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
+  p.y_signed = yt == ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
+  p.x_scale = *static_cast<const float*>(sx);
+  p.y_scale = *static_cast<const float*>(sy);
+  p.x_zero = ZeroValue(zx, p.x_signed);
+  p.y_zero = ZeroValue(zy, p.y_signed);
+  if (!(p.x_scale > 0.0f) || !(p.y_scale > 0.0f) || !std::isfinite(p.x_scale) ||
+      !std::isfinite(p.y_scale)) {
+    return Fail(ORT_INVALID_ARGUMENT, "x_scale and y_scale must be finite and > 0", kQOpName);
+  }
+  OrtValue* yv = nullptr;
+  if (OrtStatus* s = g_api->KernelContext_GetOutput(ctx, 0, xd.data(), xd.size(), &yv)) return s;
+  if (xd[0] == 0 || xd[1] == 0 || xd[2] == 0 || xd[3] == 0) return nullptr;
+  void* xdata = nullptr;
+  void* wdata = nullptr;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(xv), &xdata)) return s;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(wv), &wdata)) return s;
+  if (OrtStatus* s = g_api->GetTensorMutableData(yv, &p.y)) return s;
+  p.x = xdata;
+  p.w = wdata;
+  return RunUnits(p, ctx);
 }
 
 OrtStatus* ORT_API_CALL KernelCompute(void* kernel, OrtKernelContext* ctx) noexcept {
   try {
-    return Compute(*static_cast<const Kernel*>(kernel), ctx);
+    const auto& kern = *static_cast<const Kernel*>(kernel);
+    return kern.quant ? ComputeQ(kern, ctx) : Compute(kern, ctx);
   } catch (const std::bad_alloc&) {
     return Fail(ORT_FAIL, "out of memory");
   }
@@ -624,14 +834,18 @@ OrtStatus* ORT_API_CALL KernelCompute(void* kernel, OrtKernelContext* ctx) noexc
 
 void ORT_API_CALL KernelDestroy(void* kernel) noexcept { delete static_cast<Kernel*>(kernel); }
 
-const char* ORT_API_CALL GetName(const OrtCustomOp*) noexcept { return kOpName; }
+const OpDef& Def(const OrtCustomOp* op) { return *reinterpret_cast<const OpDef*>(op); }
+const char* ORT_API_CALL GetName(const OrtCustomOp* op) noexcept { return Def(op).name; }
 const char* ORT_API_CALL GetExecutionProviderType(const OrtCustomOp* op) noexcept {
-  return reinterpret_cast<const OpDef*>(op)->provider;
+  return Def(op).provider;
 }
-ONNXTensorElementDataType ORT_API_CALL GetIoType(const OrtCustomOp* op, size_t) noexcept {
-  return reinterpret_cast<const OpDef*>(op)->type;
+ONNXTensorElementDataType ORT_API_CALL GetInputType(const OrtCustomOp* op, size_t i) noexcept {
+  return i < Def(op).inputs ? Def(op).input[i] : ONNX_TENSOR_ELEMENT_DATA_TYPE_UNDEFINED;
 }
-size_t ORT_API_CALL GetInputTypeCount(const OrtCustomOp*) noexcept { return 2; }
+ONNXTensorElementDataType ORT_API_CALL GetOutputType(const OrtCustomOp* op, size_t) noexcept {
+  return Def(op).output;
+}
+size_t ORT_API_CALL GetInputTypeCount(const OrtCustomOp* op) noexcept { return Def(op).inputs; }
 size_t ORT_API_CALL GetOutputTypeCount(const OrtCustomOp*) noexcept { return 1; }
 OrtCustomOpInputOutputCharacteristic ORT_API_CALL GetCharacteristic(const OrtCustomOp*, size_t) noexcept {
   return INPUT_OUTPUT_REQUIRED;
@@ -644,20 +858,25 @@ int ORT_API_CALL GetVariadicHomogeneity(const OrtCustomOp*) noexcept { return 1;
 int ORT_API_CALL GetStartVersion(const OrtCustomOp*) noexcept { return 1; }
 int ORT_API_CALL GetEndVersion(const OrtCustomOp*) noexcept { return INT_MAX; }
 
-// One OrtCustomOp per element type under the same name: ORT merges them into
-// one schema (X, W and Y of one type) and picks the kernel by the input types.
-OpDef MakeOp(ONNXTensorElementDataType type, const char* provider) {
+// One OrtCustomOp per kernel; those of one name are merged by ORT into one
+// schema (a type constraint per input and output index) and ORT picks the kernel
+// by the node's types.
+OpDef MakeOp(const char* name, std::initializer_list<ONNXTensorElementDataType> inputs,
+             ONNXTensorElementDataType output, const char* provider) {
   OpDef def;
   std::memset(&def.op, 0, sizeof(def.op));
-  def.type = type;
+  def.name = name;
+  def.inputs = 0;
+  for (ONNXTensorElementDataType t : inputs) def.input[def.inputs++] = t;
+  def.output = output;
   def.provider = provider;
   OrtCustomOp& op = def.op;
   op.version = kApiVersion;
   op.GetName = GetName;
   op.GetExecutionProviderType = GetExecutionProviderType;
-  op.GetInputType = GetIoType;
+  op.GetInputType = GetInputType;
   op.GetInputTypeCount = GetInputTypeCount;
-  op.GetOutputType = GetIoType;
+  op.GetOutputType = GetOutputType;
   op.GetOutputTypeCount = GetOutputTypeCount;
   op.KernelDestroy = KernelDestroy;
   op.GetInputCharacteristic = GetCharacteristic;
@@ -674,23 +893,49 @@ OpDef MakeOp(ONNXTensorElementDataType type, const char* provider) {
   return def;
 }
 
+OpDef FloatOp(ONNXTensorElementDataType type, const char* provider) {
+  return MakeOp(kOpName, {type, type}, type, provider);
+}
+
+// QLinearDynamicChannelwiseConv: X, x_scale, x_zero_point, W, y_scale, y_zero_point -> Y.
+OpDef QuantOp(ONNXTensorElementDataType x, ONNXTensorElementDataType y) {
+  constexpr ONNXTensorElementDataType f = ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT;
+  return MakeOp(kQOpName, {x, f, x, f, f, y}, y, kCpuProvider);
+}
+
 // The domain is created once and shared by every session options object the
 // library is registered with; it must outlive all sessions, so it is never
 // released (the library is never unloaded while ORT may still use it).
 #if defined(DFM_WITH_CUDA)
-constexpr int kOpCount = 4;
+constexpr int kOpCount = 8;
 #else
-constexpr int kOpCount = 2;
+constexpr int kOpCount = 6;
 #endif
 
-// Every kernel the library registers: (float32, float16) x (CPU[, CUDA]).
+// Every kernel the library registers: DynamicChannelwiseConv (float32, float16) x
+// (CPU[, CUDA]); QLinearDynamicChannelwiseConv (uint8, int8) -> (uint8, int8) on CPU.
 void MakeOps(OpDef* ops) {
-  ops[0] = MakeOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, kCpuProvider);
-  ops[1] = MakeOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16, kCpuProvider);
+  constexpr ONNXTensorElementDataType u8 = ONNX_TENSOR_ELEMENT_DATA_TYPE_UINT8;
+  constexpr ONNXTensorElementDataType s8 = ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
+  ops[0] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, kCpuProvider);
+  ops[1] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16, kCpuProvider);
+  ops[2] = QuantOp(u8, u8);
+  ops[3] = QuantOp(u8, s8);
+  ops[4] = QuantOp(s8, u8);
+  ops[5] = QuantOp(s8, s8);
 #if defined(DFM_WITH_CUDA)
-  ops[2] = MakeOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, kCudaProvider);
-  ops[3] = MakeOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16, kCudaProvider);
+  ops[6] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, kCudaProvider);
+  ops[7] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16, kCudaProvider);
 #endif
+}
+
+const char* TypeName(ONNXTensorElementDataType t) {
+  switch (t) {
+    case ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16: return "float16";
+    case ONNX_TENSOR_ELEMENT_DATA_TYPE_UINT8: return "uint8";
+    case ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8: return "int8";
+    default: return "float32";
+  }
 }
 
 OpDef g_ops[kOpCount];
@@ -718,8 +963,10 @@ OrtStatus* Domain(OrtCustomOpDomain** out) {
 }  // namespace
 
 // The kernels this build registers, read through the same OrtCustomOp callbacks ORT
-// calls: "DynamicChannelwiseConv/CPUExecutionProvider/float32;..." (for tests and
-// `edge-kernels`; no ORT API needed).
+// calls: "DynamicChannelwiseConv/CPUExecutionProvider/float32;...;
+// QLinearDynamicChannelwiseConv/CPUExecutionProvider/uint8->int8;..." (the input
+// type, and for the QLinear op X's type -> Y's; for tests and `edge-kernels`; no
+// ORT API needed).
 extern "C" __attribute__((visibility("default"))) const char* DfmKernelList() {
   static std::string list;
   static std::once_flag once;
@@ -728,10 +975,10 @@ extern "C" __attribute__((visibility("default"))) const char* DfmKernelList() {
     MakeOps(ops);
     for (OpDef& def : ops) {
       const OrtCustomOp& op = def.op;
+      const bool quant = std::strcmp(op.GetName(&op), kQOpName) == 0;
       list += std::string(op.GetName(&op)) + "/" + op.GetExecutionProviderType(&op) + "/" +
-              (op.GetInputType(&op, 0) == ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16 ? "float16"
-                                                                                : "float32") +
-              ";";
+              TypeName(op.GetInputType(&op, 0)) +
+              (quant ? std::string("->") + TypeName(op.GetOutputType(&op, 0)) : "") + ";";
     }
   });
   return list.c_str();

@@ -66,10 +66,15 @@ def test_twin_is_standard_and_computes_the_same_logits(custom, smoke_model, tmp_
 
 
 def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
+    """The custom form's dfm nodes, each one QLinearDynamicChannelwiseConv (rule 8, the
+    cpu target's default): X the quantised F_r (a QuantizeLinear's output), its scale and
+    zero point those of that Q; W the float kernels; its 8-bit output reshaped, never
+    read as float."""
     model = onnx.load(str(int8_custom.path))
     ops = [n.op_type for n in model.graph.node]
     assert ops.count("QuantizeLinear") > 20 and ops.count("DequantizeLinear") > 20
-    dfm = dfm_nodes(model)
+    assert dfm_nodes(model) == []
+    dfm = [n for n in model.graph.node if n.op_type == "QLinearDynamicChannelwiseConv"]
     assert len(dfm) == 5                                  # setup E: all five fusion points
     producer = {o: n for n in model.graph.node for o in n.output}
     users: dict[str, list] = {}
@@ -79,9 +84,10 @@ def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
     meta = read_model_header(int8_custom.path).metadata
     info = json.loads(meta["quantization"])
     float_nodes = set(info["float_nodes"])
-    for node in dfm:                                      # float in, float out
-        x, w = (producer[i] for i in node.input)
-        assert x.op_type == "DequantizeLinear"
+    assert info["cpu_speedups"]["qlinear_dfm"] == [n.name for n in dfm]
+    for node in dfm:
+        x, w = producer[node.input[0]], producer[node.input[3]]
+        assert x.op_type == "QuantizeLinear" and list(x.input[1:3]) == list(node.input[1:3])
         # the kernels W come from the generator's last conv, kept float (CPU rule), whose
         # own input is dequantised, or float where the automatic exclusion kept the whole
         # generator float (which level it picks depends on the trained weights)
@@ -89,10 +95,10 @@ def test_custom_form_keeps_dfm_nodes_between_qdq(int8_custom):
         feeder = producer[w.input[0]]
         assert feeder.op_type == "DequantizeLinear" or (
             "generators" in info["exclusion"] and feeder.name in float_nodes)
-        # the float output is quantised again (QuantizeLinear) or reshaped first; never
-        # read as an integer tensor
-        consumers = {u.op_type for u in users[node.output[0]]}
-        assert consumers and consumers <= {"QuantizeLinear", "Reshape"}
+        # the 8-bit output is reshaped (W2 F'), then dequantised for the MatMul
+        assert {u.op_type for u in users[node.output[0]]} == {"Reshape"}
+        reshaped = users[node.output[0]][0].output[0]
+        assert {u.op_type for u in users[reshaped]} == {"DequantizeLinear"}
     assert meta["precision"] == "int8" and meta["form"] == "custom"
     assert info["method"] == "minmax" and info["calibrated_on"] == "standard-op twin"
     # rule 5: each DFM's output BN folded into its bank, so none is left between DQ and Q
@@ -148,9 +154,6 @@ def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_full_range, tm
     uint8 left and an int8 right operand, the model asks ORT to keep int8 activations,
     and with that the session's QLinearMatMul nodes are uint8 x int8 (without it ORT's
     x86 optimiser turns the int8 activation operands back into uint8)."""
-    import onnxruntime as ort
-
-    from edge._kernels import kernels
     from edge.runtime.session import MODEL_SESSION_CONFIG, create_session
 
     u8, s8 = TensorProto.UINT8, TensorProto.INT8
@@ -160,18 +163,31 @@ def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_full_range, tm
     assert json.loads(meta[MODEL_SESSION_CONFIG]) == {"session.qdqisint8allowed": "1"}
     assert create_session(int8_full_range.path).get_session_options().get_session_config_entry(
         "session.qdqisint8allowed") == "1"
+    # rule 8's node writes F' as int8 itself: no Q / DQ pair is left on the W2 F' operand
+    # for ORT's x86 optimiser to turn into uint8, with the flag or without it (the flag's
+    # effect without rule 8: test_dfm_nodes_run_on_the_quantised_tensors_to_the_same_logits)
+    assert _session_matmul_kinds(int8_full_range.path, tmp_path) == {
+        "0": [(u8, s8)] * 10, "1": [(u8, s8)] * 10}
+
+
+def _session_matmul_kinds(path, tmp_path) -> dict[str, list[tuple[int, int]]]:
+    """``session.qdqisint8allowed`` flag -> the (A, B) zero-point types of the QLinearMatMul
+    nodes of ORT's optimised graph of ``path`` (sorted)."""
+    import onnxruntime as ort
+
+    from edge._kernels import kernels
+
     kinds = {}
     for flag in ("0", "1"):
         so = ort.SessionOptions()
         so.log_severity_level = 3
         so.add_session_config_entry("session.qdqisint8allowed", flag)
-        so.optimized_model_filepath = str(tmp_path / f"opt{flag}.onnx")
+        so.optimized_model_filepath = str(tmp_path / f"{path.stem}.opt{flag}.onnx")
         so.register_custom_ops_library(str(kernels.custom_op_library()))
-        ort.InferenceSession(str(int8_full_range.path), so, providers=["CPUExecutionProvider"])
+        ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
         kinds[flag] = sorted(_matmul_zero_point_types(
             onnx.load(so.optimized_model_filepath).graph, 5))
-    # without the flag the W2 F' operand is uint8 again (the bank, folded to a weight, not)
-    assert kinds == {"0": [(u8, u8)] * 5 + [(u8, s8)] * 5, "1": [(u8, s8)] * 10}
+    return kinds
 
 
 def test_wide_filters_are_split_after_quantisation_to_the_same_logits(smoke_model, tmp_path,
@@ -200,6 +216,44 @@ def test_wide_filters_are_split_after_quantisation_to_the_same_logits(smoke_mode
         n.op_type for n in optimised_graph(whole.path, None).node].count("QLinearConv")
     a, b = OrtRunner(whole.path), OrtRunner(split.path)
     feed = _feed(a, 3)
+    assert np.array_equal(a.infer(feed)["logits"], b.infer(feed)["logits"])
+
+
+def test_dfm_nodes_run_on_the_quantised_tensors_to_the_same_logits(smoke_model, custom,
+                                                                  tmp_path):
+    """calibration.rewrites rule 8 in the job: with 8-bit weights (rule 4 then makes each
+    F' int8) every dfm node becomes a QLinearDynamicChannelwiseConv reading F_r's uint8
+    values and writing F''s int8 ones, listed in the metadata; ORT runs no float dfm node,
+    and the logits equal those of the same job without the rule, where F' is quantised by a
+    QuantizeLinear again, which ORT's x86 optimiser turns into uint8 unless the model's
+    ``session.qdqisint8allowed`` keeps it int8 (rule 4's flag)."""
+    from edge.profile.node_profile import optimised_graph
+
+    opts = dict(frames=4, eval_frames=1, threads=2, latency_iters=0, fp16=False,
+                reduce_range=False)
+    fused = quantize_int8(smoke_model.onnx, smoke_model.train_dir, tmp_path / "fused.onnx",
+                          Int8Options(**opts))
+    plain = quantize_int8(smoke_model.onnx, smoke_model.train_dir, tmp_path / "plain.onnx",
+                          Int8Options(**opts, qlinear_dfm=False))
+    names = [n.name for n in dfm_nodes(custom)]
+    info, off = (json.loads(read_model_header(r.path).metadata["quantization"])
+                 for r in (fused, plain))
+    assert len(names) >= 2 and info["cpu_speedups"]["qlinear_dfm"] == names
+    assert "qlinear_dfm" not in off["cpu_speedups"]
+    graph = onnx.load(str(fused.path)).graph
+    inits = {i.name: i for i in graph.initializer}
+    nodes = [n for n in graph.node if n.op_type == "QLinearDynamicChannelwiseConv"]
+    assert [n.name for n in nodes] == names
+    assert {(inits[n.input[2]].data_type, inits[n.input[5]].data_type) for n in nodes} == {
+        (TensorProto.UINT8, TensorProto.INT8)}
+    ops = [n.op_type for n in optimised_graph(fused.path, None).node]
+    assert ops.count("QLinearDynamicChannelwiseConv") == len(names) and DFM_OP not in ops
+    assert [n.op_type for n in optimised_graph(plain.path, None).node].count(DFM_OP) == len(names)
+    u8, s8 = TensorProto.UINT8, TensorProto.INT8
+    assert _session_matmul_kinds(plain.path, tmp_path) == {
+        "0": [(u8, u8)] * len(names) + [(u8, s8)] * len(names), "1": [(u8, s8)] * 2 * len(names)}
+    a, b = OrtRunner(plain.path), OrtRunner(fused.path)
+    feed = _feed(a, 4)
     assert np.array_equal(a.infer(feed)["logits"], b.infer(feed)["logits"])
 
 

@@ -1,6 +1,6 @@
 """calibration/rewrites.py: the ConvTranspose and mean rewrites are exact; the float and signed
 rules pick their nodes; a float pool reads the float tensor after quantisation; wide filters
-split into chunks give ORT's very uint8 values."""
+split into chunks and the QLinear dfm node give ORT's very 8-bit values."""
 
 from __future__ import annotations
 
@@ -11,11 +11,14 @@ import pytest
 from onnx import TensorProto, helper, numpy_helper
 
 from calibration.rewrites import (
+    QLINEAR_DFM_OP,
     convtranspose_to_shuffle,
     cpu_float_nodes,
+    fuse_qlinear_dfm,
     mean_to_global_pool,
     pools_after_float,
     pools_read_float,
+    qlinear_dfm_nodes,
     signed_operands,
     split_wide_filters,
     wide_filters,
@@ -345,19 +348,121 @@ def test_wide_filters_split_into_chunks_that_ort_runs_to_the_same_values(tmp_pat
 
 @pytest.mark.parametrize("large", [False, True])
 def test_the_int8_job_splits_a_quantised_file_into_a_new_one(tmp_path, monkeypatch, large):
-    """Rule 7's step of the INT8 job (``calibration.int8.quantize._split_filters``): a file
+    """Rule 7's step of the INT8 job (``calibration.int8.quantize._exact_rewrites``): a file
     without wide filters is kept as it is; one with them is written split beside it (its
-    weights in an external-data file for a large model) and runs to the same values."""
-    from calibration.int8.quantize import _split_filters
+    weights in an external-data file for a large model) and runs to the same values; with
+    ``split_filters=False`` it is kept."""
+    from calibration.int8.options import Int8Options
+    from calibration.int8.quantize import _exact_rewrites
 
     model = _wide_filter_model(tmp_path)
     path = tmp_path / "int8.onnx"
-    assert _split_filters(path, large) == (path, {})            # 16 MiB: nothing is wide
+    opts = Int8Options()
+    assert _exact_rewrites(path, large, opts) == (path, {}, [])   # 16 MiB: nothing is wide
     monkeypatch.setattr("calibration.rewrites.WIDE_FILTER_BYTES", 20_000)
-    out, split = _split_filters(path, large)
-    assert split == {"a": 2, "b": 2} and out == tmp_path / "int8.split.onnx"
-    assert (tmp_path / "int8.split.onnx.data").exists() == large
+    assert _exact_rewrites(path, large, Int8Options(split_filters=False)) == (path, {}, [])
+    out, split, fused = _exact_rewrites(path, large, opts)
+    assert split == {"a": 2, "b": 2} and fused == [] and out == tmp_path / "int8.rewritten.onnx"
+    assert (tmp_path / "int8.rewritten.onnx.data").exists() == large
     feed = {"x": np.random.default_rng(9).standard_normal((1, 16, 6, 7)).astype(np.float32)}
     got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(None, feed)
     for a, b in zip(_run_all(model, feed), got):
         assert np.array_equal(a, b)
+
+
+def _qdq_dfm_model() -> onnx.ModelProto:
+    """A QDQ graph with three dfm nodes (K 3, 4 channels, 2 kernel groups):
+
+    - ``f``: DQ(x) -> dfm -> Q (uint8) -> DQ, its input DQ also read by an Add: picked;
+    - ``g``: int8 zero points in and out, the DQ read by it alone, a Reshape (its float
+      output typed in value_info) between it and its Q, as the quantiser leaves W2 F': picked;
+    - ``o``: its float output also a graph output: not picked; ``p``: a per-channel DQ
+      (scales of shape (4,)): not picked.
+    """
+    f = TensorProto.FLOAT
+    inits = [helper.make_tensor("s", f, [], [0.05]), helper.make_tensor("s2", f, [], [0.08]),
+             helper.make_tensor("zu", TensorProto.UINT8, [], [120]),
+             helper.make_tensor("zs", TensorProto.INT8, [], [0]),
+             numpy_helper.from_array(np.full(4, 0.05, np.float32), "sc"),
+             numpy_helper.from_array(np.full(4, 120, np.uint8), "zc"),
+             numpy_helper.from_array(np.array([1, 4, 42]), "flat"),
+             numpy_helper.from_array(np.array([1, 4, 6, 7]), "image")]
+
+    def dfm(name, x, w, y):
+        return helper.make_node("DynamicChannelwiseConv", [x, w], [y], name=name, domain="dfm",
+                                kernel_size=3, dilation=1)
+
+    nodes = [
+        helper.make_node("QuantizeLinear", ["x", "s", "zu"], ["xq"], name="qx"),
+        helper.make_node("DequantizeLinear", ["xq", "s", "zu"], ["xd"], name="dqx"),
+        dfm("f", "xd", "w", "fy"),
+        helper.make_node("QuantizeLinear", ["fy", "s2", "zu"], ["fq"], name="qf"),
+        helper.make_node("DequantizeLinear", ["fq", "s2", "zu"], ["fd"], name="dqf"),
+        helper.make_node("Add", ["fd", "xd"], ["sum"], name="add"),
+        helper.make_node("QuantizeLinear", ["sum", "s", "zs"], ["sq"], name="qs"),
+        helper.make_node("DequantizeLinear", ["sq", "s", "zs"], ["sd"], name="dqs"),
+        dfm("g", "sd", "w", "gy"),
+        helper.make_node("Reshape", ["gy", "flat"], ["gr"], name="flatten"),
+        helper.make_node("QuantizeLinear", ["gr", "s2", "zs"], ["gq"], name="qg"),
+        helper.make_node("DequantizeLinear", ["gq", "s2", "zs"], ["gd"], name="dqg"),
+        helper.make_node("Reshape", ["gd", "image"], ["y"], name="unflatten"),
+        dfm("o", "xd", "w", "oy"),
+        helper.make_node("QuantizeLinear", ["oy", "s2", "zu"], ["oq"], name="qo"),
+        helper.make_node("DequantizeLinear", ["oq", "s2", "zu"], ["od"], name="dqo"),
+        helper.make_node("QuantizeLinear", ["x", "sc", "zc"], ["xc"], name="qc", axis=1),
+        helper.make_node("DequantizeLinear", ["xc", "sc", "zc"], ["xcd"], name="dqc", axis=1),
+        dfm("p", "xcd", "w", "py"),
+        helper.make_node("QuantizeLinear", ["py", "s2", "zu"], ["pq"], name="qp"),
+        helper.make_node("DequantizeLinear", ["pq", "s2", "zu"], ["pd"], name="dqp"),
+    ]
+    shape = [1, 4, 6, 7]
+    graph = helper.make_graph(
+        nodes, "qdq_dfm",
+        [helper.make_tensor_value_info("x", f, shape),
+         helper.make_tensor_value_info("w", f, [1, 18, 6, 7])],
+        [helper.make_tensor_value_info(n, f, shape) for n in ("y", "oy", "od", "pd")], inits,
+        value_info=[helper.make_tensor_value_info("gr", f, [1, 4, 42])])
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18),
+                                                   helper.make_opsetid("dfm", 1)])
+
+
+def _run_dfm(model: onnx.ModelProto, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
+    from kernels.native import custom_op_library
+
+    so = ort.SessionOptions()
+    so.register_custom_ops_library(str(custom_op_library()))
+    sess = ort.InferenceSession(model.SerializeToString(), so, providers=["CPUExecutionProvider"])
+    return sess.run(None, feed)
+
+
+def test_qlinear_dfm_fuses_dequantize_dfm_quantize_to_the_same_values():
+    """Rule 8: the picked dfm nodes become QLinearDynamicChannelwiseConv nodes (the dfm
+    node's name, attributes and W; the DQ's input, scale, zero point; the Q's scale, zero
+    point and output), the DQ dropped where nothing else reads it, the Q always; the others
+    stay; a Reshape before the Q reshapes the 8-bit values instead; ORT's outputs are
+    bit-equal."""
+    model = _qdq_dfm_model()
+    assert qlinear_dfm_nodes(model) == ["f", "g"]
+    fused = onnx.ModelProto()
+    fused.CopyFrom(model)
+    assert fuse_qlinear_dfm(fused) == ["f", "g"]
+    nodes = {n.name: n for n in fused.graph.node}
+    assert [nodes[n].op_type for n in ("f", "g", "o", "p")] == [QLINEAR_DFM_OP] * 2 + [
+        "DynamicChannelwiseConv"] * 2
+    assert list(nodes["f"].input) == ["xq", "s", "zu", "w", "s2", "zu"]
+    assert list(nodes["f"].output) == ["fq"] and nodes["f"].domain == "dfm"
+    assert list(nodes["g"].input) == ["sq", "s", "zs", "w", "s2", "zs"]
+    assert list(nodes["g"].output) == ["gy/quantised"]
+    assert list(nodes["flatten"].input) == ["gy/quantised", "flat"]
+    assert list(nodes["flatten"].output) == ["gq"] and not fused.graph.value_info
+    assert {a.name: helper.get_attribute_value(a) for a in nodes["g"].attribute} == {
+        "kernel_size": 3, "dilation": 1}
+    assert "qf" not in nodes and "qg" not in nodes
+    assert "dqx" in nodes and "dqs" not in nodes          # xd is still read by add, o
+    assert qlinear_dfm_nodes(fused) == [] and fuse_qlinear_dfm(fused) == []
+    rng = np.random.default_rng(12)
+    feed = {"x": rng.standard_normal((1, 4, 6, 7)).astype(np.float32) * 3,
+            "w": rng.normal(0.0, 0.5, (1, 18, 6, 7)).astype(np.float32)}
+    for a, b in zip(_run_dfm(model, feed), _run_dfm(fused, feed)):
+        assert np.array_equal(a, b)
+    assert len(np.unique(_run_dfm(fused, feed)[0])) > 50     # not a saturated constant

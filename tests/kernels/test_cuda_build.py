@@ -138,15 +138,16 @@ def test_library_registers_both_providers_and_exports_the_launcher(cuda_library)
     symbols = cuda_build.exported_symbols(cuda_library)
     assert {"RegisterCustomOps", "dfm_dynamic_channelwise_conv_cuda",
             "dfm_cuda_error_string", "DfmKernelList"} <= symbols
-    assert _kernels(cuda_library) == [f"DynamicChannelwiseConv/{ep}ExecutionProvider/{t}"
-                                      for ep in ("CPU", "CUDA") for t in ("float32", "float16")]
+    cpu = ([f"DynamicChannelwiseConv/CPUExecutionProvider/{t}" for t in ("float32", "float16")]
+           + [f"QLinearDynamicChannelwiseConv/CPUExecutionProvider/{x}->{y}"
+              for x in ("uint8", "int8") for y in ("uint8", "int8")])
+    assert _kernels(cuda_library) == cpu + [f"DynamicChannelwiseConv/CUDAExecutionProvider/{t}"
+                                            for t in ("float32", "float16")]
     # the CPU-only build has no device code at all
     from kernels.native import custom_op_library
 
     assert cuda_build.fatbin_arches(custom_op_library()) == []
-    assert _kernels(custom_op_library()) == [
-        "DynamicChannelwiseConv/CPUExecutionProvider/float32",
-        "DynamicChannelwiseConv/CPUExecutionProvider/float16"]
+    assert _kernels(custom_op_library()) == cpu
 
 
 def _kernels(path) -> list[str]:

@@ -205,6 +205,127 @@ def test_mixed_dtypes_are_rejected(library: Path) -> None:
         session.run(None, {"X": x, "W": wt.astype(np.float16)})
 
 
+# --- QLinearDynamicChannelwiseConv ----------------------------------------------------------
+
+_Q_TYPE = {np.uint8: TensorProto.UINT8, np.int8: TensorProto.INT8}
+
+
+def make_qlinear_models(x_type: type, y_type: type, params: tuple[float, int, float, int], *,
+                        attributes: dict | None = None) -> tuple[bytes, bytes]:
+    """(ORT's DequantizeLinear -> DynamicChannelwiseConv -> QuantizeLinear, the one
+    QLinearDynamicChannelwiseConv node): X (8-bit), W (float) -> Y (8-bit), with
+    ``params`` = (x_scale, x_zero_point, y_scale, y_zero_point) as scalar initializers."""
+    sx, zx, sy, zy = params
+    inits = [helper.make_tensor("sx", TensorProto.FLOAT, [], [sx]),
+             helper.make_tensor("zx", _Q_TYPE[x_type], [], [zx]),
+             helper.make_tensor("sy", TensorProto.FLOAT, [], [sy]),
+             helper.make_tensor("zy", _Q_TYPE[y_type], [], [zy])]
+    inputs = [helper.make_tensor_value_info("X", _Q_TYPE[x_type], None),
+              helper.make_tensor_value_info("W", TensorProto.FLOAT, None)]
+    outputs = [helper.make_tensor_value_info("Y", _Q_TYPE[y_type], None)]
+    attrs = attributes or {}
+    chain = [helper.make_node("DequantizeLinear", ["X", "sx", "zx"], ["xf"]),
+             helper.make_node("DynamicChannelwiseConv", ["xf", "W"], ["yf"], domain="dfm",
+                              **attrs),
+             helper.make_node("QuantizeLinear", ["yf", "sy", "zy"], ["Y"])]
+    fused = [helper.make_node("QLinearDynamicChannelwiseConv", ["X", "sx", "zx", "W", "sy", "zy"],
+                              ["Y"], domain="dfm", **attrs)]
+    opsets = [helper.make_opsetid("", 18), helper.make_opsetid("dfm", 1)]
+    return tuple(helper.make_model(helper.make_graph(nodes, "q", inputs, outputs, inits),
+                                   opset_imports=opsets).SerializeToString()
+                 for nodes in (chain, fused))
+
+
+def _eight_bit(rng: np.random.Generator, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+    info = np.iinfo(dtype)
+    return rng.integers(info.min, info.max + 1, shape).astype(dtype)
+
+
+@pytest.mark.parametrize(("x_type", "y_type"), [(np.uint8, np.uint8), (np.uint8, np.int8),
+                                                (np.int8, np.uint8), (np.int8, np.int8)])
+@pytest.mark.parametrize(("n", "c", "h", "w", "k", "d", "g"), [
+    (2, 8, 13, 17, 3, 1, 4),    # batch 2, G = C/2
+    (1, 8, 7, 9, 5, 2, 8),      # K = 5, d = 2, G = C
+    (1, 16, 40, 61, 3, 1, 2),   # row blocks, 8 channels per kernel
+])
+def test_qlinear_equals_ort_dequantize_dfm_quantize(library: Path, x_type: type, y_type: type,
+                                                    n: int, c: int, h: int, w: int, k: int,
+                                                    d: int, g: int) -> None:
+    """The fused node gives the same 8-bit values, bit for bit, as ORT's own
+    DequantizeLinear -> float kernel -> QuantizeLinear, on 1 and 2 threads; and within one
+    step of the numpy reference quantised independently (the float sums' order differs)."""
+    rng = np.random.default_rng(c + k + d)
+    x = _eight_bit(rng, (n, c, h, w), x_type)
+    wt = rng.normal(0.0, 0.4, (n, g * k * k, h, w)).astype(np.float32)
+    params = (0.037, 3 if x_type is np.uint8 else -5, 0.05, 131 if y_type is np.uint8 else 2)
+    chain, fused = make_qlinear_models(x_type, y_type, params,
+                                       attributes={"kernel_size": k, "dilation": d})
+    feed = {"X": x, "W": wt}
+    want = make_session(library, chain).run(None, feed)[0]
+    got1 = make_session(library, fused, threads=1).run(None, feed)[0]
+    got2 = make_session(library, fused, threads=2).run(None, feed)[0]
+    assert got1.dtype == np.dtype(y_type) and got1.shape == (n, c, h, w)
+    np.testing.assert_array_equal(got1, want)
+    np.testing.assert_array_equal(got2, want)
+    info = np.iinfo(y_type)
+    assert (got1 == info.min).any() and (got1 == info.max).any()     # both ends saturate
+    sx, zx, sy, zy = params
+    real = dynamic_channelwise_conv_ref((x.astype(np.float64) - zx) * sx, wt.astype(np.float64),
+                                        k, d)
+    ref = np.clip(np.rint(real / sy) + zy, info.min, info.max)
+    assert np.abs(got1.astype(np.int64) - ref).max() <= 1
+    assert (got1 == ref).mean() > 0.99
+
+
+@pytest.mark.parametrize(("x_type", "y_type"), [(np.uint8, np.int8), (np.int8, np.uint8)])
+def test_qlinear_rounds_half_to_even_and_saturates_for_every_value(library: Path, x_type: type,
+                                                                   y_type: type) -> None:
+    """K = 1 and W = 1: Y = saturate(round(DQ(X) / y_scale) + y_zero_point). With x_scale
+    1.5 and y_scale 1 every odd X - x_zero_point lands on a tie (QuantizeLinear rounds it to
+    even), and DQ(X) spans 384 steps, past both ends of Y's range; all 256 values of X,
+    against numpy and ORT."""
+    x = np.arange(256, dtype=np.uint8).view(x_type).reshape(1, 1, 16, 16)
+    wt = np.ones((1, 1, 16, 16), np.float32)
+    params = (1.5, 128 if x_type is np.uint8 else 0, 1.0, 128 if y_type is np.uint8 else 0)
+    chain, fused = make_qlinear_models(x_type, y_type, params, attributes={"kernel_size": 1})
+    got = make_session(library, fused).run(None, {"X": x, "W": wt})[0]
+    np.testing.assert_array_equal(got, make_session(library, chain).run(None, {"X": x, "W": wt})[0])
+    sx, zx, sy, zy = params
+    info = np.iinfo(y_type)
+    want = np.clip(np.rint((x.astype(np.float64) - zx) * sx / sy) + zy, info.min, info.max)
+    np.testing.assert_array_equal(got.astype(np.int64), want.astype(np.int64))
+    assert (got == info.min).sum() > 10 and (got == info.max).sum() > 10
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"sx": np.full(8, 0.1, np.float32)}, r"x_scale must hold one value \(per-tensor"),
+    ({"sy": np.array(0.0, np.float32)}, r"x_scale and y_scale must be finite and > 0"),
+    # a type no registered kernel takes: ORT's own check, naming the op
+    ({"zx": np.array(3, np.int8)}, r"no kernel def matches node inputs"),
+    ({"X": np.zeros((1, 8, 5, 5), np.float32)}, r"tensor\(float\).* of input parameter \(X\)"),
+    ({"W": np.zeros((1, 10, 5, 5), np.float32)}, r"W has 10 channels, not a positive multiple"),
+])
+def test_qlinear_bad_inputs_fail_with_a_message_naming_the_problem(library: Path, change: dict,
+                                                                  message: str) -> None:
+    """Each error names the op and the problem: the kernel's own checks of the values (every
+    input a graph input here) and ORT's of the types against the registered kernels."""
+    values = {"X": np.zeros((1, 8, 5, 5), np.uint8), "sx": np.array(0.1, np.float32),
+              "zx": np.array(3, np.uint8), "W": np.zeros((1, 36, 5, 5), np.float32),
+              "sy": np.array(0.2, np.float32), "zy": np.array(0, np.uint8), **change}
+    types = {np.dtype(np.uint8): TensorProto.UINT8, np.dtype(np.int8): TensorProto.INT8,
+             np.dtype(np.float32): TensorProto.FLOAT}
+    node = helper.make_node("QLinearDynamicChannelwiseConv", list(values), ["Y"], domain="dfm")
+    graph = helper.make_graph(
+        [node], "bad", [helper.make_tensor_value_info(k, types[v.dtype], None)
+                        for k, v in values.items()],
+        [helper.make_tensor_value_info("Y", TensorProto.UINT8, None)])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18),
+                                                    helper.make_opsetid("dfm", 1)])
+    with pytest.raises(Exception, match="QLinearDynamicChannelwiseConv") as error:
+        make_session(library, model.SerializeToString()).run(None, values)
+    assert error.match(message)
+
+
 # --- the build cache ----------------------------------------------------------------------
 
 
