@@ -118,7 +118,12 @@ ops much slower on uint8 than on float. Eight measures, all optional
    writes it, with ORT's own DequantizeLinear / QuantizeLinear arithmetic and the
    float kernel's summation order, so F' is bit-equal to the three nodes' (tested
    against ORT for uint8 / int8 in and out). Per-tensor scales and zero points only;
-   the kernels W stay float (rule 3).
+   the kernels W stay float (rule 3). Measured (E, RTFNet-50, 320 x 480, 2 threads,
+   AVX2, ORT's profile, min of three alternating rounds): DequantizeLinear (12 -> 7
+   nodes), the dfm op and QuantizeLinear (8 -> 3) 11.55 -> 7.62 ms per run (the op alone is
+   no faster than the float one: its exact quantisation divides, as ORT's does; the
+   saving is the float tensors), logits bit-equal; end to end, 0.6 %, below that
+   host's noise (``tools/bench_int8.py --variants default,float-dfm``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Build and locate the native ONNX Runtime library of ``DynamicChannelwiseConv``.
+"""Build and locate the native ONNX Runtime library of ``DynamicChannelwiseConv`` (and of
+``QLinearDynamicChannelwiseConv``, its INT8 form).
 
 The kernel source is ``kernels/csrc/dynamic_channelwise_conv.cc`` (domain ``dfm``,
 CPU execution provider; see the comment at its top for the op contract). It is

@@ -36,10 +36,11 @@ examples:
 """
 
 BUILD_OP_EPILOG = """\
-The library (DynamicChannelwiseConv, domain dfm) is built into $DFM_EDGE_CACHE/native
-(default ~/.cache/dfm-edge/native). ONNX Runtime headers come from, in order:
---include-dir, $ORT_INCLUDE_DIR, $ORT_HOME/include (an ONNX Runtime release folder),
-a cached copy, or the package libonnxruntime-dev where the system's archive has it
+The library (DynamicChannelwiseConv and the INT8 models' QLinearDynamicChannelwiseConv,
+domain dfm) is built into $DFM_EDGE_CACHE/native (default ~/.cache/dfm-edge/native).
+ONNX Runtime headers come from, in order: --include-dir, $ORT_INCLUDE_DIR,
+$ORT_HOME/include (an ONNX Runtime release folder), a cached copy, or the package
+libonnxruntime-dev where the system's archive has it
 (Debian: trixie from the system's mirror; fetched with apt-get into the cache, the
 system is not changed). The route taken and the commands run are printed to stderr.
 edge-run and the other run-path commands never build: run this once after install.
