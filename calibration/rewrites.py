@@ -543,7 +543,8 @@ def _chunk_count(filter_bytes: int, channels: int, max_bytes: int) -> int:
 
 
 def wide_filters(model: onnx.ModelProto, max_bytes: int | None = None) -> dict[str, int]:
-    """Rule 7's convolutions of a quantised (QDQ) graph: node name -> chunk count.
+    """Rule 7's convolutions of a quantised (QDQ) graph: node name (its output's, where it
+    has none) -> chunk count.
 
     Picked: a one-group ``Conv`` whose filter is the ``DequantizeLinear`` (per tensor,
     or per output channel on axis 0) of an int8 initializer of more than ``max_bytes``,
@@ -551,6 +552,17 @@ def wide_filters(model: onnx.ModelProto, max_bytes: int | None = None) -> dict[s
     output only a ``QuantizeLinear`` reads (``max_bytes`` None: :data:`WIDE_FILTER_BYTES`).
     Reads the initializers' dims only: ``model`` may be loaded without its external data.
     """
+    return {_label(model.graph.node[at]): chunks
+            for at, chunks in _wide_filter_positions(model, max_bytes).items()}
+
+
+def _label(node: onnx.NodeProto) -> str:
+    """A node's name, or its first output's where it has none (unique either way)."""
+    return node.name or node.output[0]
+
+
+def _wide_filter_positions(model: onnx.ModelProto, max_bytes: int | None) -> dict[int, int]:
+    """:func:`wide_filters` by position in the graph's node list (names may be empty)."""
     limit = WIDE_FILTER_BYTES if max_bytes is None else max_bytes
     graph = model.graph
     inits = {i.name: i for i in graph.initializer}
@@ -560,8 +572,8 @@ def wide_filters(model: onnx.ModelProto, max_bytes: int | None = None) -> dict[s
         for name in node.input:
             readers.setdefault(name, []).append(node)
     outputs = {o.name for o in graph.output}
-    picked: dict[str, int] = {}
-    for node in graph.node:
+    picked: dict[int, int] = {}
+    for at, node in enumerate(graph.node):
         if node.op_type != "Conv" or int(_attr(node, "group", 1)) != 1:
             continue
         weight = producer.get(node.input[1])
@@ -579,7 +591,7 @@ def wide_filters(model: onnx.ModelProto, max_bytes: int | None = None) -> dict[s
         dims = list(inits[weight.input[0]].dims)
         chunks = _chunk_count(int(np.prod(dims)), dims[0], limit)
         if chunks > 1:
-            picked[node.name] = chunks
+            picked[at] = chunks
     return picked
 
 
@@ -624,15 +636,16 @@ def split_wide_filters(model: onnx.ModelProto, max_bytes: int | None = None
         The split convolutions' names -> their chunk counts (empty: nothing changed).
     """
     graph = model.graph
-    picked = wide_filters(model, max_bytes)
+    picked = _wide_filter_positions(model, max_bytes)
     if not picked:
-        return picked
+        return {}
+    names = {_label(graph.node[at]): chunks for at, chunks in picked.items()}
     inits = {i.name: i for i in graph.initializer}
     producer = {o: n for n in graph.node for o in n.output}
     reader = {name: n for n in graph.node for name in n.input}
     nodes: list[onnx.NodeProto] = []
-    for node in graph.node:
-        chunks = picked.get(node.name)
+    for at, node in enumerate(graph.node):
+        chunks = picked.get(at)
         if chunks is None:
             nodes.append(node)
             continue
@@ -643,7 +656,7 @@ def split_wide_filters(model: onnx.ModelProto, max_bytes: int | None = None
         parts = []
         for k in range(chunks):
             part = slice(k * channels // chunks, (k + 1) * channels // chunks)
-            prefix = f"{node.name}/chunk{k}"
+            prefix = f"{_label(node)}/chunk{k}"
             w_dq, made = _chunk_dq(weight, inits, part, f"{prefix}/weight", channels)
             nodes.append(w_dq)
             inputs = [node.input[0], w_dq.output[0]]
@@ -668,9 +681,9 @@ def split_wide_filters(model: onnx.ModelProto, max_bytes: int | None = None
             nodes += [conv, q, dq]
             parts.append(dq.output[0])
         nodes.append(helper.make_node("Concat", parts, [node.output[0]], axis=1,
-                                      name=f"{node.name}/concat"))
+                                      name=f"{_label(node)}/concat"))
     _set_read_nodes(graph, nodes)
-    return picked
+    return names
 
 
 def _per_tensor_params(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto]) -> bool:
@@ -686,12 +699,15 @@ def _per_tensor_params(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto])
 @dataclasses.dataclass(frozen=True)
 class _QuantisedDfm:
     """Rule 8's match: the dfm node, its input's DequantizeLinear, the reshapes between
-    it and the QuantizeLinear (in order), and that QuantizeLinear."""
+    it and the QuantizeLinear (in order), that QuantizeLinear, and the dfm node's and the
+    Q's positions in the graph's node list (names may be empty)."""
 
     dfm: onnx.NodeProto
     dq: onnx.NodeProto
     reshapes: tuple[onnx.NodeProto, ...]
     q: onnx.NodeProto
+    at: int
+    q_at: int
 
 
 def _quantised_dfms(model: onnx.ModelProto) -> list[_QuantisedDfm]:
@@ -699,20 +715,21 @@ def _quantised_dfms(model: onnx.ModelProto) -> list[_QuantisedDfm]:
     from calibration.twin import DFM_DOMAIN, DFM_OP
 
     graph = model.graph
+    nodes = list(graph.node)
     inits = {i.name: i for i in graph.initializer}
-    producer = {o: n for n in graph.node for o in n.output}
-    readers: dict[str, list[onnx.NodeProto]] = {}
-    for node in graph.node:
+    producer = {o: n for n in nodes for o in n.output}
+    readers: dict[str, list[int]] = {}
+    for k, node in enumerate(nodes):
         for name in node.input:
-            readers.setdefault(name, []).append(node)
+            readers.setdefault(name, []).append(k)
     outputs = {o.name for o in graph.output}
 
-    def only_reader(name: str) -> onnx.NodeProto | None:
+    def only_reader(name: str) -> int | None:
         users = readers.get(name, [])
         return users[0] if len(users) == 1 and name not in outputs else None
 
     found = []
-    for node in graph.node:
+    for at, node in enumerate(nodes):
         if node.op_type != DFM_OP or node.domain != DFM_DOMAIN:
             continue
         dq = producer.get(node.input[0])
@@ -720,13 +737,13 @@ def _quantised_dfms(model: onnx.ModelProto) -> list[_QuantisedDfm]:
             continue
         reshapes: list[onnx.NodeProto] = []
         user = only_reader(node.output[0])
-        while user is not None and user.op_type in _RESHAPES and user.input[0] == (
-                reshapes[-1].output[0] if reshapes else node.output[0]):
-            reshapes.append(user)
-            user = only_reader(user.output[0])
-        if (user is not None and user.op_type == "QuantizeLinear"
-                and _per_tensor_params(user, inits)):
-            found.append(_QuantisedDfm(node, dq, tuple(reshapes), user))
+        while user is not None and nodes[user].op_type in _RESHAPES and (
+                nodes[user].input[0] == (reshapes[-1] if reshapes else node).output[0]):
+            reshapes.append(nodes[user])
+            user = only_reader(nodes[user].output[0])
+        if (user is not None and nodes[user].op_type == "QuantizeLinear"
+                and _per_tensor_params(nodes[user], inits)):
+            found.append(_QuantisedDfm(node, dq, tuple(reshapes), nodes[user], at, user))
     return found
 
 
@@ -763,14 +780,14 @@ def fuse_qlinear_dfm(model: onnx.ModelProto) -> list[str]:
     if not matches:
         return []
     graph = model.graph
-    by_dfm = {m.dfm.name: m for m in matches}
-    dropped = {m.q.name for m in matches}
+    by_dfm = {m.at: m for m in matches}
+    dropped = {m.q_at for m in matches}
     stale = {t for m in matches for n in (m.dfm, *m.reshapes) for t in n.output}
     nodes: list[onnx.NodeProto] = []
-    for node in graph.node:
-        if node.name in dropped:
+    for at, node in enumerate(graph.node):
+        if at in dropped:
             continue
-        m = by_dfm.get(node.name)
+        m = by_dfm.get(at)
         if m is None:
             nodes.append(node)
             continue

@@ -339,6 +339,15 @@ def test_wide_filters_split_into_chunks_that_ort_runs_to_the_same_values(tmp_pat
     assert split_wide_filters(halves, 20_000) == {"a": 2, "b": 2}
     for a, b in zip(_run_all(model, feed), _run_all(halves, feed)):
         assert np.array_equal(a, b)
+    unnamed = onnx.ModelProto()                     # found by position; chunks named by
+    unnamed.CopyFrom(model)                         # the convolution's output
+    for node in unnamed.graph.node:
+        node.name = ""
+    out_a = {n.name: n for n in model.graph.node}["a"].output[0]
+    assert split_wide_filters(unnamed, 10_000) == {out_a: 4}
+    onnx.checker.check_model(unnamed, full_check=True)
+    for a, b in zip(_run_all(model, feed), _run_all(unnamed, feed)):
+        assert np.array_equal(a, b)
     per_tensor = _wide_filter_model(tmp_path, per_channel=False)   # one scale, shared
     reference = _run_all(per_tensor, feed)
     assert split_wide_filters(per_tensor, 20_000) == {"a": 2, "b": 2}
@@ -440,7 +449,7 @@ def test_qlinear_dfm_fuses_dequantize_dfm_quantize_to_the_same_values():
     node's name, attributes and W; the DQ's input, scale, zero point; the Q's scale, zero
     point and output), the DQ dropped where nothing else reads it, the Q always; the others
     stay; a Reshape before the Q reshapes the 8-bit values instead; ORT's outputs are
-    bit-equal."""
+    bit-equal, also with the Q / DQ nodes unnamed."""
     model = _qdq_dfm_model()
     assert qlinear_dfm_nodes(model) == ["f", "g"]
     fused = onnx.ModelProto()
@@ -466,3 +475,14 @@ def test_qlinear_dfm_fuses_dequantize_dfm_quantize_to_the_same_values():
     for a, b in zip(_run_dfm(model, feed), _run_dfm(fused, feed)):
         assert np.array_equal(a, b)
     assert len(np.unique(_run_dfm(fused, feed)[0])) > 50     # not a saturated constant
+    # nodes are found by position, not name: with every Q / DQ unnamed, the same rewrite
+    unnamed = onnx.ModelProto()
+    unnamed.CopyFrom(model)
+    for node in unnamed.graph.node:
+        if node.op_type in ("QuantizeLinear", "DequantizeLinear"):
+            node.name = ""
+    assert fuse_qlinear_dfm(unnamed) == ["f", "g"]
+    assert [n.op_type for n in unnamed.graph.node].count("QuantizeLinear") == \
+        [n.op_type for n in fused.graph.node].count("QuantizeLinear")
+    for a, b in zip(_run_dfm(model, feed), _run_dfm(unnamed, feed)):
+        assert np.array_equal(a, b)
