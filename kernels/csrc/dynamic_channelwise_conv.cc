@@ -688,6 +688,23 @@ OrtStatus* CheckShapes(const Kernel& kern, const std::vector<int64_t>& xd,
   return nullptr;
 }
 
+// Y with X's shape, and the data of X, W and Y into `p`; *empty: Y has no elements.
+OrtStatus* BindData(OrtKernelContext* ctx, const OrtValue* xv, const OrtValue* wv,
+                    const std::vector<int64_t>& xd, Problem* p, bool* empty) {
+  OrtValue* yv = nullptr;
+  if (OrtStatus* s = g_api->KernelContext_GetOutput(ctx, 0, xd.data(), xd.size(), &yv)) return s;
+  *empty = xd[0] == 0 || xd[1] == 0 || xd[2] == 0 || xd[3] == 0;
+  if (*empty) return nullptr;
+  void* xdata = nullptr;
+  void* wdata = nullptr;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(xv), &xdata)) return s;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(wv), &wdata)) return s;
+  if (OrtStatus* s = g_api->GetTensorMutableData(yv, &p->y)) return s;
+  p->x = xdata;
+  p->w = wdata;
+  return nullptr;
+}
+
 // Runs the work units on ORT's intra-op pool.
 OrtStatus* RunUnits(Problem& p, OrtKernelContext* ctx) {
   ChooseBlocks(p);
@@ -718,18 +735,9 @@ OrtStatus* Compute(const Kernel& kern, OrtKernelContext* ctx) {
   }
   Problem p;
   if (OrtStatus* s = CheckShapes(kern, xd, wd, &p)) return s;
-
-  OrtValue* yv = nullptr;
-  if (OrtStatus* s = g_api->KernelContext_GetOutput(ctx, 0, xd.data(), xd.size(), &yv)) return s;
-  if (xd[0] == 0 || xd[1] == 0 || xd[2] == 0 || xd[3] == 0) return nullptr;
-
-  void* xdata = nullptr;
-  void* wdata = nullptr;
-  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(xv), &xdata)) return s;
-  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(wv), &wdata)) return s;
-  if (OrtStatus* s = g_api->GetTensorMutableData(yv, &p.y)) return s;
-  p.x = xdata;
-  p.w = wdata;
+  bool empty = false;
+  if (OrtStatus* s = BindData(ctx, xv, wv, xd, &p, &empty)) return s;
+  if (empty) return nullptr;
   if (kern.cuda) return LaunchCuda(p, ctx);
   return RunUnits(p, ctx);
 }
@@ -810,16 +818,9 @@ OrtStatus* ComputeQ(const Kernel& kern, OrtKernelContext* ctx) {
       !std::isfinite(p.y_scale)) {
     return Fail(ORT_INVALID_ARGUMENT, "x_scale and y_scale must be finite and > 0", kQOpName);
   }
-  OrtValue* yv = nullptr;
-  if (OrtStatus* s = g_api->KernelContext_GetOutput(ctx, 0, xd.data(), xd.size(), &yv)) return s;
-  if (xd[0] == 0 || xd[1] == 0 || xd[2] == 0 || xd[3] == 0) return nullptr;
-  void* xdata = nullptr;
-  void* wdata = nullptr;
-  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(xv), &xdata)) return s;
-  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(wv), &wdata)) return s;
-  if (OrtStatus* s = g_api->GetTensorMutableData(yv, &p.y)) return s;
-  p.x = xdata;
-  p.w = wdata;
+  bool empty = false;
+  if (OrtStatus* s = BindData(ctx, xv, wv, xd, &p, &empty)) return s;
+  if (empty) return nullptr;
   return RunUnits(p, ctx);
 }
 
