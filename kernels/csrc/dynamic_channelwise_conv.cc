@@ -392,17 +392,31 @@ DFM_INLINE UnitIndex Locate(const Problem& p, int64_t unit) {
   return UnitIndex{rest / p.groups, rest % p.groups, row0, std::min(p.rows, p.height - row0)};
 }
 
+// A work unit's first channel of X and Y, and its group's W rows (tap 0 of the
+// unit's first row), in the tensors' element types.
+template <typename TX, typename TW, typename TY>
+struct UnitData {
+  const TX* x;
+  const TW* w;
+  TY* y;
+};
+
+template <typename TX, typename TW, typename TY>
+DFM_INLINE UnitData<TX, TW, TY> DataOf(const Problem& p, const UnitIndex& u) {
+  const int64_t plane = p.height * p.width;
+  const int64_t c0 = u.g * p.per_group;
+  return {static_cast<const TX*>(p.x) + (u.n * p.channels + c0) * plane,
+          static_cast<const TW*>(p.w) + (u.n * p.groups + u.g) * p.k * p.k * plane +
+              u.row0 * p.width,
+          static_cast<TY*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width};
+}
+
 // float32 unit: W rows are read in place (the group's block stays in cache
 // across its C/G channels), Y is written in place.
 DFM_HOT void UnitF32(const Problem& p, int64_t unit, float* tile) {
   const UnitIndex u = Locate(p, unit);
   const int64_t plane = p.height * p.width;
-  const int64_t kk = p.k * p.k;
-  const int64_t c0 = u.g * p.per_group;
-  const float* x = static_cast<const float*>(p.x) + (u.n * p.channels + c0) * plane;
-  const float* w = static_cast<const float*>(p.w) + (u.n * p.groups + u.g) * kk * plane +
-                   u.row0 * p.width;
-  float* y = static_cast<float*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width;
+  const auto [x, w, y] = DataOf<float, float, float>(p, u);
   const int64_t tile_w = p.tile_width();
   for (int64_t ci = 0; ci < p.per_group; ++ci) {
     FillTile(tile, x + ci * plane, p.height, p.width, u.row0 - p.pad, u.nrows + 2 * p.pad, p.pad);
@@ -417,12 +431,8 @@ DFM_HOT void UnitF16(const Problem& p, int64_t unit, float* tile, float* wbuf, f
   const UnitIndex u = Locate(p, unit);
   const int64_t plane = p.height * p.width;
   const int64_t kk = p.k * p.k;
-  const int64_t c0 = u.g * p.per_group;
   const int64_t block = u.nrows * p.width;
-  const half_t* x = static_cast<const half_t*>(p.x) + (u.n * p.channels + c0) * plane;
-  const half_t* w = static_cast<const half_t*>(p.w) + (u.n * p.groups + u.g) * kk * plane +
-                    u.row0 * p.width;
-  half_t* y = static_cast<half_t*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width;
+  const auto [x, w, y] = DataOf<half_t, half_t, half_t>(p, u);
   for (int64_t t = 0; t < kk; ++t) HalfRowToFloat(w + t * plane, wbuf + t * block, block);
   const int64_t tile_w = p.tile_width();
   for (int64_t ci = 0; ci < p.per_group; ++ci) {
@@ -439,13 +449,8 @@ template <typename TX, typename TY>
 DFM_INLINE void UnitQTyped(const Problem& p, int64_t unit, float* tile, float* ybuf) {
   const UnitIndex u = Locate(p, unit);
   const int64_t plane = p.height * p.width;
-  const int64_t kk = p.k * p.k;
-  const int64_t c0 = u.g * p.per_group;
   const int64_t block = u.nrows * p.width;
-  const TX* x = static_cast<const TX*>(p.x) + (u.n * p.channels + c0) * plane;
-  const float* w = static_cast<const float*>(p.w) + (u.n * p.groups + u.g) * kk * plane +
-                   u.row0 * p.width;
-  TY* y = static_cast<TY*>(p.y) + (u.n * p.channels + c0) * plane + u.row0 * p.width;
+  const auto [x, w, y] = DataOf<TX, float, TY>(p, u);
   const int64_t tile_w = p.tile_width();
   for (int64_t ci = 0; ci < p.per_group; ++ci) {
     FillTile(tile, x + ci * plane, p.height, p.width, u.row0 - p.pad, u.nrows + 2 * p.pad, p.pad,
