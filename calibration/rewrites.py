@@ -27,6 +27,13 @@ ops much slower on uint8 than on float. Eight measures, all optional
    610 -> 463 ms, ``tools/bench_int8.py``.) Where shape inference gives no
    static width, ``DepthToSpace`` (CRD) is kept. The output keeps the
    ConvTranspose's tensor name; the intermediates are ``<output>/phases...``.
+   Tried, not kept: the quantised phase convolution split by the row phase ``a``
+   into two (``2 C_out`` channels each, same output scale) whose NHWC outputs a
+   uint8 ``Concat`` interleaves as rows (copies of ``2 W C_out`` bytes), bit-equal.
+   E, RTFNet-50, 320x480, 2 threads, AVX2, ORT's profile, min of three
+   alternating rounds: the ten shuffles 2.58 -> 1.52 ms, but the twenty half
+   convolutions 51.7 -> 53.2 ms against the ten whole ones (the two
+   ``C_out = 3`` ones 1.28 -> 2.23 ms): no net gain.
 2. **MaxPool not fed by a quantised convolution stays float**: ORT turns
    ``QLinearConv -> MaxPool`` into a fast NHWC uint8 max-pool, but a
    uint8 ``MaxPool`` in NCHW (here: after the first fusion's ``Add``) took
@@ -124,6 +131,13 @@ ops much slower on uint8 than on float. Eight measures, all optional
    no faster than the float one: its exact quantisation divides, as ORT's does; the
    saving is the float tensors), logits bit-equal; end to end, 0.6 %, below that
    host's noise (``tools/bench_int8.py --variants default,float-dfm``).
+   The node still runs in NCHW between ORT's NHWC convolutions: the layout
+   ``Transpose`` of F_r before it (which the residual ``Add`` reads as well) and of
+   the fused result after the ``Add``: about ten nodes, 2.4-3.7 ms per run on that host.
+   Removing them takes the whole fusion channels-last (the node, ``W2 F'`` as
+   ``F'^T W2^T`` with the bank's columns permuted, the bias and residual adds),
+   which swaps the ``MatMul``'s operands, so rule 4's signed operand becomes
+   ``W2^T`` and the rewrite has to come before quantisation: not built.
 """
 
 from __future__ import annotations
