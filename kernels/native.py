@@ -1,5 +1,6 @@
 """Build and locate the native ONNX Runtime library of ``DynamicChannelwiseConv`` (and of
-``QLinearDynamicChannelwiseConv``, its INT8 form).
+``QLinearDynamicChannelwiseConv``, its INT8 form, and ``QLinearMixture``, the INT8 models'
+short-K QLinearMatMul).
 
 The kernel source is ``kernels/csrc/dynamic_channelwise_conv.cc`` (domain ``dfm``,
 CPU execution provider; see the comment at its top for the op contract). It is

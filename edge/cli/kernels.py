@@ -36,8 +36,9 @@ examples:
 """
 
 BUILD_OP_EPILOG = """\
-The library (DynamicChannelwiseConv and the INT8 models' QLinearDynamicChannelwiseConv,
-domain dfm) is built into $DFM_EDGE_CACHE/native (default ~/.cache/dfm-edge/native).
+The library (DynamicChannelwiseConv and the INT8 models' QLinearDynamicChannelwiseConv
+and QLinearMixture, domain dfm) is built into $DFM_EDGE_CACHE/native (default
+~/.cache/dfm-edge/native).
 ONNX Runtime headers come from, in order: --include-dir, $ORT_INCLUDE_DIR,
 $ORT_HOME/include (an ONNX Runtime release folder), a cached copy, or the package
 libonnxruntime-dev where the system's archive has it

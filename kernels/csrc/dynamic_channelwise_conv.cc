@@ -33,6 +33,26 @@
 // The tile is dequantised as it is filled; W is read in place; each channel's
 // output block is computed in float and quantised as it is written.
 //
+// QLinearMixture (same domain and version): QLinearMatMul for a short inner
+// dimension, the DFM's kernel mixture alpha . bank (calibration/rewrites.py rule 9):
+//
+//   inputs   A (N, K) uint8 or int8, a_scale, a_zero_point, B (K, L) uint8 or
+//            int8, b_scale, b_zero_point, y_scale, y_zero_point (one value each,
+//            zero points of their tensor's type), 1 <= K <= 64
+//   output   Y (N, L) uint8 or int8 (y_zero_point's type)
+//
+//   acc[n, j] = sum_k (A[n, k] - a_zero) (B[k, j] - b_zero)   (exact, int32)
+//   Y = saturate(round_half_even(float(acc) * s) + y_zero),  s = a_scale * b_scale / y_scale
+//
+// in ONNX Runtime's QLinearMatMul arithmetic (the float scale product in that order,
+// MLAS's requantisation: the clamp before the rounding), so Y equals ORT's
+// QLinearMatMul wherever ORT's sum is exact (its AVX2 uint8 x int8 kernel can
+// saturate int16 pair sums; this one cannot). ORT's kernel writes the whole
+// (N, L) int32 product to a temporary and requantises it in a second pass, which
+// costs more than the sum itself at K = 4; this one streams B once and writes Y
+// directly (for K = 4 the sums stay in registers, for other K in int32 blocks
+// that stay in L1). |acc| <= 64 * 255 * 255 fits int32 with room to spare.
+//
 // Why the plain C API (OrtCustomOp filled by hand) rather than the C++ API or
 // the lite custom-op API: the C++ wrappers report errors by throwing
 // Ort::Exception, and an exception must not cross the C ABI into ONNX
@@ -103,6 +123,7 @@ static_assert(ORT_API_VERSION >= kApiVersion,
 constexpr const char* kDomain = "dfm";
 constexpr const char* kOpName = "DynamicChannelwiseConv";
 constexpr const char* kQOpName = "QLinearDynamicChannelwiseConv";
+constexpr const char* kMixOpName = "QLinearMixture";
 
 const OrtApi* g_api = nullptr;
 
@@ -469,6 +490,114 @@ DFM_HOT void UnitQ(const Problem& p, int64_t unit, float* tile, float* ybuf) {
   return UnitQTyped<uint8_t, uint8_t>(p, unit, tile, ybuf);
 }
 
+// ---------------------------------------------------------------------------
+// QLinearMixture (header comment): one work unit = one row of A, kMixChunk
+// outputs.
+
+constexpr int64_t kMixMaxK = 64;  // calibration/rewrites.py MIXTURE_MAX_K
+constexpr int64_t kMixBlock = 1024;
+constexpr int64_t kMixChunk = 32768;
+constexpr float kRoundMagic = 12582912.0f;  // 1.5 * 2^23
+
+struct MixProblem {
+  int64_t rows = 0, depth = 0, cols = 0;  // N, K, L
+  int64_t chunks = 0;                     // work units per row of A
+  const void* a = nullptr;
+  const void* b = nullptr;
+  void* y = nullptr;
+  bool a_signed = false, b_signed = false, y_signed = false;
+  int32_t a_zero = 0, b_zero = 0, y_zero = 0;
+  float scale = 1.0f;  // a_scale * b_scale / y_scale
+
+  int64_t units() const { return rows * chunks; }
+};
+
+// Y[j] for j in [first, last) of one row: with a compile-time K (KF > 0) in one pass
+// (the K sums in registers), otherwise through int32 blocks of kMixBlock outputs.
+template <int KF, typename TB, typename TY>
+DFM_INLINE void MixRow(const TB* DFM_RESTRICT b, int64_t cols, int64_t depth, int64_t first,
+                       int64_t last, const int32_t* coef, int32_t base, float scale,
+                       int32_t y_zero, TY* DFM_RESTRICT y) {
+  constexpr float kLowest = std::is_signed<TY>::value ? -128.0f : 0.0f;
+  constexpr float kHighest = std::is_signed<TY>::value ? 127.0f : 255.0f;
+  const float lo = kLowest - static_cast<float>(y_zero);
+  const float hi = kHighest - static_cast<float>(y_zero);
+  // |v| <= 255 after the clamp: adding and subtracting 1.5 * 2^23 rounds it to an
+  // integer, half to even, as CVTPS2DQ does (and vectorises, where nearbyint need not)
+  auto requantise = [&](int32_t sum) {
+    float v = static_cast<float>(sum) * scale;
+    v = v > lo ? v : lo;
+    v = v < hi ? v : hi;
+    return static_cast<TY>(static_cast<int32_t>((v + kRoundMagic) - kRoundMagic) + y_zero);
+  };
+  if constexpr (KF > 0) {
+    int32_t c[KF];
+    for (int k = 0; k < KF; ++k) c[k] = coef[k];
+    for (int64_t j = first; j < last; ++j) {
+      int32_t sum = base;
+      for (int k = 0; k < KF; ++k) sum += c[k] * static_cast<int32_t>(b[k * cols + j]);
+      y[j] = requantise(sum);
+    }
+  } else {
+    alignas(64) int32_t acc[kMixBlock];
+    for (int64_t j0 = first; j0 < last; j0 += kMixBlock) {
+      const int64_t n = std::min(kMixBlock, last - j0);
+      for (int64_t i = 0; i < n; ++i) acc[i] = base;
+      for (int64_t k = 0; k < depth; ++k) {
+        const TB* DFM_RESTRICT brow = b + k * cols + j0;
+        const int32_t ck = coef[k];
+        for (int64_t i = 0; i < n; ++i) acc[i] += ck * static_cast<int32_t>(brow[i]);
+      }
+      for (int64_t i = 0; i < n; ++i) y[j0 + i] = requantise(acc[i]);
+    }
+  }
+}
+
+template <typename TA, typename TB, typename TY>
+DFM_INLINE void MixUnitTyped(const MixProblem& p, int64_t unit) {
+  const int64_t row = unit / p.chunks;
+  const int64_t first = (unit % p.chunks) * kMixChunk;
+  const int64_t last = std::min(p.cols, first + kMixChunk);
+  const TA* a = static_cast<const TA*>(p.a) + row * p.depth;
+  const TB* b = static_cast<const TB*>(p.b);
+  TY* y = static_cast<TY*>(p.y) + row * p.cols;
+  int32_t coef[kMixMaxK];
+  int32_t coef_sum = 0;
+  for (int64_t k = 0; k < p.depth; ++k) {
+    coef[k] = static_cast<int32_t>(a[k]) - p.a_zero;
+    coef_sum += coef[k];
+  }
+  // sum_k coef_k (B_kj - b_zero) = sum_k coef_k B_kj - b_zero sum_k coef_k
+  const int32_t base = -p.b_zero * coef_sum;
+  // scale and y_zero by value: stores through the 8-bit Y may alias p
+  if (p.depth == 4) {  // the DFM's mixture of M = 4 kernels
+    MixRow<4>(b, p.cols, p.depth, first, last, coef, base, p.scale, p.y_zero, y);
+  } else {
+    MixRow<0>(b, p.cols, p.depth, first, last, coef, base, p.scale, p.y_zero, y);
+  }
+}
+
+template <typename TA, typename TB>
+DFM_INLINE void MixUnitB(const MixProblem& p, int64_t unit) {
+  if (p.y_signed) return MixUnitTyped<TA, TB, int8_t>(p, unit);
+  return MixUnitTyped<TA, TB, uint8_t>(p, unit);
+}
+
+template <typename TA>
+DFM_INLINE void MixUnitA(const MixProblem& p, int64_t unit) {
+  if (p.b_signed) return MixUnitB<TA, int8_t>(p, unit);
+  return MixUnitB<TA, uint8_t>(p, unit);
+}
+
+DFM_HOT void MixUnitAny(const MixProblem& p, int64_t unit) {
+  if (p.a_signed) return MixUnitA<int8_t>(p, unit);
+  return MixUnitA<uint8_t>(p, unit);
+}
+
+void MixUnit(void* data, size_t unit) noexcept {
+  MixUnitAny(*static_cast<const MixProblem*>(data), static_cast<int64_t>(unit));
+}
+
 // Per-thread scratch, grown on demand and kept for the thread's lifetime.
 struct Scratch {
   std::vector<float> tile, wbuf, ybuf;
@@ -574,11 +703,12 @@ struct Kernel {
   bool half = false;
   bool cuda = false;  // registered for CUDAExecutionProvider: X, W, Y are device pointers
   bool quant = false;  // QLinearDynamicChannelwiseConv
+  bool mixture = false;  // QLinearMixture
 };
 
 constexpr const char* kCpuProvider = "CPUExecutionProvider";
 constexpr const char* kCudaProvider = "CUDAExecutionProvider";
-constexpr size_t kMaxInputs = 6;
+constexpr size_t kMaxInputs = 8;
 
 // One registered kernel: the op's name, its element type per input and of its
 // output, and its provider.
@@ -615,6 +745,7 @@ OrtStatus* ORT_API_CALL CreateKernel(const OrtCustomOp* op, const OrtApi*, const
     kern->half = def->input[0] == ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16;
     kern->cuda = def->provider == kCudaProvider;
     kern->quant = std::strcmp(def->name, kQOpName) == 0;
+    kern->mixture = std::strcmp(def->name, kMixOpName) == 0;
     *kernel = kern;
     return nullptr;
   } catch (const std::bad_alloc&) {
@@ -753,7 +884,8 @@ bool IsEightBit(ONNXTensorElementDataType t) {
 
 // A scale or zero point: one value of `want` (rank 0, or any rank with one element).
 OrtStatus* ScalarInput(OrtKernelContext* ctx, size_t index, const char* name,
-                       ONNXTensorElementDataType want, const void** data) {
+                       ONNXTensorElementDataType want, const void** data,
+                       const char* op = kQOpName) {
   const OrtValue* v = nullptr;
   std::vector<int64_t> dims;
   ONNXTensorElementDataType t{};
@@ -762,11 +894,11 @@ OrtStatus* ScalarInput(OrtKernelContext* ctx, size_t index, const char* name,
   for (int64_t d : dims) count *= d;
   if (count != 1) {
     return Fail(ORT_INVALID_ARGUMENT, std::string(name) + " must hold one value (per-tensor "
-                                      "quantisation), got shape " + ShapeText(dims), kQOpName);
+                                      "quantisation), got shape " + ShapeText(dims), op);
   }
   if (t != want) {
     return Fail(ORT_INVALID_ARGUMENT, std::string(name) + " has the wrong element type " +
-                                          "(scales float32, zero points the type of X or Y)", kQOpName);
+                                          "(scales float32, zero points their tensor's type)", op);
   }
   void* ptr = nullptr;
   if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(v), &ptr)) return s;
@@ -829,9 +961,77 @@ OrtStatus* ComputeQ(const Kernel& kern, OrtKernelContext* ctx) {
   return RunUnits(p, ctx);
 }
 
+// QLinearMixture (header comment): A, a_scale, a_zero_point, B, b_scale,
+// b_zero_point, y_scale, y_zero_point -> Y.
+OrtStatus* ComputeMix(OrtKernelContext* ctx) {
+  size_t count = 0;
+  if (OrtStatus* s = g_api->KernelContext_GetInputCount(ctx, &count)) return s;
+  if (count != 8) {
+    return Fail(ORT_INVALID_ARGUMENT, "expects 8 inputs (A, a_scale, a_zero_point, B, b_scale, "
+                                      "b_zero_point, y_scale, y_zero_point), got " +
+                                          std::to_string(count), kMixOpName);
+  }
+  const OrtValue *av = nullptr, *bv = nullptr, *zyv = nullptr;
+  std::vector<int64_t> ad, bd, zyd;
+  ONNXTensorElementDataType at{}, bt{}, yt{};
+  if (OrtStatus* s = InputInfo(ctx, 0, &av, &ad, &at)) return s;
+  if (OrtStatus* s = InputInfo(ctx, 3, &bv, &bd, &bt)) return s;
+  if (OrtStatus* s = InputInfo(ctx, 7, &zyv, &zyd, &yt)) return s;
+  if (!IsEightBit(at) || !IsEightBit(bt) || !IsEightBit(yt)) {
+    return Fail(ORT_INVALID_ARGUMENT, "A, B and y_zero_point must be uint8 or int8", kMixOpName);
+  }
+  if (ad.size() != 2 || bd.size() != 2 || ad[1] != bd[0] || ad[1] < 1 || ad[1] > kMixMaxK) {
+    return Fail(ORT_INVALID_ARGUMENT, "A must be (N, K) and B (K, L) with 1 <= K <= " +
+                                          std::to_string(kMixMaxK) + ", got A " + ShapeText(ad) +
+                                          " and B " + ShapeText(bd), kMixOpName);
+  }
+  const void *sa = nullptr, *za = nullptr, *sb = nullptr, *zb = nullptr, *sy = nullptr,
+             *zy = nullptr;
+  constexpr ONNXTensorElementDataType f = ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT;
+  if (OrtStatus* s = ScalarInput(ctx, 1, "a_scale", f, &sa, kMixOpName)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 2, "a_zero_point", at, &za, kMixOpName)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 4, "b_scale", f, &sb, kMixOpName)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 5, "b_zero_point", bt, &zb, kMixOpName)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 6, "y_scale", f, &sy, kMixOpName)) return s;
+  if (OrtStatus* s = ScalarInput(ctx, 7, "y_zero_point", yt, &zy, kMixOpName)) return s;
+  const float a_scale = *static_cast<const float*>(sa);
+  const float b_scale = *static_cast<const float*>(sb);
+  const float y_scale = *static_cast<const float*>(sy);
+  for (float v : {a_scale, b_scale, y_scale}) {
+    if (!(v > 0.0f) || !std::isfinite(v)) {
+      return Fail(ORT_INVALID_ARGUMENT, "a_scale, b_scale and y_scale must be finite and > 0",
+                  kMixOpName);
+    }
+  }
+  MixProblem p;
+  p.rows = ad[0];
+  p.depth = ad[1];
+  p.cols = bd[1];
+  p.a_signed = at == ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
+  p.b_signed = bt == ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
+  p.y_signed = yt == ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
+  p.a_zero = ZeroValue(za, p.a_signed);
+  p.b_zero = ZeroValue(zb, p.b_signed);
+  p.y_zero = ZeroValue(zy, p.y_signed);
+  p.scale = a_scale * b_scale / y_scale;  // QLinearMatMul's order
+  const int64_t ydims[2] = {p.rows, p.cols};
+  OrtValue* yv = nullptr;
+  if (OrtStatus* s = g_api->KernelContext_GetOutput(ctx, 0, ydims, 2, &yv)) return s;
+  if (p.rows == 0 || p.cols == 0) return nullptr;
+  void* ptr = nullptr;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(av), &ptr)) return s;
+  p.a = ptr;
+  if (OrtStatus* s = g_api->GetTensorMutableData(const_cast<OrtValue*>(bv), &ptr)) return s;
+  p.b = ptr;
+  if (OrtStatus* s = g_api->GetTensorMutableData(yv, &p.y)) return s;
+  p.chunks = (p.cols + kMixChunk - 1) / kMixChunk;
+  return g_api->KernelContext_ParallelFor(ctx, MixUnit, static_cast<size_t>(p.units()), 0, &p);
+}
+
 OrtStatus* ORT_API_CALL KernelCompute(void* kernel, OrtKernelContext* ctx) noexcept {
   try {
     const auto& kern = *static_cast<const Kernel*>(kernel);
+    if (kern.mixture) return ComputeMix(ctx);
     return kern.quant ? ComputeQ(kern, ctx) : Compute(kern, ctx);
   } catch (const std::bad_alloc&) {
     return Fail(ORT_FAIL, "out of memory");
@@ -909,17 +1109,26 @@ OpDef QuantOp(ONNXTensorElementDataType x, ONNXTensorElementDataType y) {
   return MakeOp(kQOpName, {x, f, x, f, f, y}, y, kCpuProvider);
 }
 
+// QLinearMixture: A, a_scale, a_zero_point, B, b_scale, b_zero_point, y_scale,
+// y_zero_point -> Y.
+OpDef MixOp(ONNXTensorElementDataType a, ONNXTensorElementDataType b,
+            ONNXTensorElementDataType y) {
+  constexpr ONNXTensorElementDataType f = ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT;
+  return MakeOp(kMixOpName, {a, f, a, b, f, b, f, y}, y, kCpuProvider);
+}
+
 // The domain is created once and shared by every session options object the
 // library is registered with; it must outlive all sessions, so it is never
 // released (the library is never unloaded while ORT may still use it).
 #if defined(DFM_WITH_CUDA)
-constexpr int kOpCount = 8;
+constexpr int kOpCount = 16;
 #else
-constexpr int kOpCount = 6;
+constexpr int kOpCount = 14;
 #endif
 
 // Every kernel the library registers: DynamicChannelwiseConv (float32, float16) x
-// (CPU[, CUDA]); QLinearDynamicChannelwiseConv (uint8, int8) -> (uint8, int8) on CPU.
+// (CPU[, CUDA]); QLinearDynamicChannelwiseConv (uint8, int8) -> (uint8, int8) on CPU;
+// QLinearMixture (uint8, int8) x (uint8, int8) -> (uint8, int8) on CPU.
 void MakeOps(OpDef* ops) {
   constexpr ONNXTensorElementDataType u8 = ONNX_TENSOR_ELEMENT_DATA_TYPE_UINT8;
   constexpr ONNXTensorElementDataType s8 = ONNX_TENSOR_ELEMENT_DATA_TYPE_INT8;
@@ -929,9 +1138,15 @@ void MakeOps(OpDef* ops) {
   ops[3] = QuantOp(u8, s8);
   ops[4] = QuantOp(s8, u8);
   ops[5] = QuantOp(s8, s8);
+  int at = 6;
+  for (auto a : {u8, s8}) {
+    for (auto b : {u8, s8}) {
+      for (auto y : {u8, s8}) ops[at++] = MixOp(a, b, y);
+    }
+  }
 #if defined(DFM_WITH_CUDA)
-  ops[6] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, kCudaProvider);
-  ops[7] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16, kCudaProvider);
+  ops[14] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT, kCudaProvider);
+  ops[15] = FloatOp(ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT16, kCudaProvider);
 #endif
 }
 
@@ -970,9 +1185,10 @@ OrtStatus* Domain(OrtCustomOpDomain** out) {
 
 // The kernels this build registers, read through the same OrtCustomOp callbacks ORT
 // calls: "DynamicChannelwiseConv/CPUExecutionProvider/float32;...;
-// QLinearDynamicChannelwiseConv/CPUExecutionProvider/uint8->int8;..." (the input
-// type, and for the QLinear op X's type -> Y's; for tests and `edge-kernels`; no
-// ORT API needed).
+// QLinearDynamicChannelwiseConv/CPUExecutionProvider/uint8->int8;...;
+// QLinearMixture/CPUExecutionProvider/uint8xint8->uint8;..." (the input type; for
+// the QLinear op X's type -> Y's, for the mixture A's x B's -> Y's; for tests and
+// `edge-kernels`; no ORT API needed).
 extern "C" __attribute__((visibility("default"))) const char* DfmKernelList() {
   static std::string list;
   static std::once_flag once;
@@ -982,9 +1198,12 @@ extern "C" __attribute__((visibility("default"))) const char* DfmKernelList() {
     for (OpDef& def : ops) {
       const OrtCustomOp& op = def.op;
       const bool quant = std::strcmp(op.GetName(&op), kQOpName) == 0;
+      const bool mixture = std::strcmp(op.GetName(&op), kMixOpName) == 0;
       list += std::string(op.GetName(&op)) + "/" + op.GetExecutionProviderType(&op) + "/" +
               TypeName(op.GetInputType(&op, 0)) +
-              (quant ? std::string("->") + TypeName(op.GetOutputType(&op, 0)) : "") + ";";
+              (mixture ? std::string("x") + TypeName(op.GetInputType(&op, 3)) : "") +
+              (quant || mixture ? std::string("->") + TypeName(op.GetOutputType(&op, 0)) : "") +
+              ";";
     }
   });
   return list.c_str();

@@ -140,7 +140,9 @@ def test_library_registers_both_providers_and_exports_the_launcher(cuda_library)
             "dfm_cuda_error_string", "DfmKernelList"} <= symbols
     cpu = ([f"DynamicChannelwiseConv/CPUExecutionProvider/{t}" for t in ("float32", "float16")]
            + [f"QLinearDynamicChannelwiseConv/CPUExecutionProvider/{x}->{y}"
-              for x in ("uint8", "int8") for y in ("uint8", "int8")])
+              for x in ("uint8", "int8") for y in ("uint8", "int8")]
+           + [f"QLinearMixture/CPUExecutionProvider/{a}x{b}->{y}"
+              for a in ("uint8", "int8") for b in ("uint8", "int8") for y in ("uint8", "int8")])
     assert _kernels(cuda_library) == cpu + [f"DynamicChannelwiseConv/CUDAExecutionProvider/{t}"
                                             for t in ("float32", "float16")]
     # the CPU-only build has no device code at all
