@@ -3,9 +3,10 @@
 Measured on this project's DFM-RTFNet (``tools/bench_int8.py``): ORT CPU
 fuses ``DequantizeLinear -> Conv -> QuantizeLinear`` into ``QLinearConv``
 (VNNI int8 kernels) but has no integer ``ConvTranspose``, and runs a few
-ops much slower on uint8 than on float. Eight measures, all optional
+ops much slower on uint8 than on float. Nine measures, all optional
 (``Int8Options.cpu_speedups``; rule 4 ``Int8Options.signed_matmul``, rule 7
-``Int8Options.split_filters``, rule 8 ``Int8Options.qlinear_dfm``):
+``Int8Options.split_filters``, rule 8 ``Int8Options.qlinear_dfm``, rule 9
+``Int8Options.qlinear_mixture``):
 
 1. **ConvTranspose k2 s2 -> 1x1 Conv + a 2x2 pixel shuffle** (exact). The
    decoder's upsampling ``ConvTranspose`` (kernel 2, stride 2, no padding,
@@ -138,6 +139,23 @@ ops much slower on uint8 than on float. Eight measures, all optional
    ``F'^T W2^T`` with the bank's columns permuted, the bias and residual adds),
    which swaps the ``MatMul``'s operands, so rule 4's signed operand becomes
    ``W2^T`` and the rewrite has to come before quantisation: not built.
+9. **A short-K quantised MatMul as one streaming node** (exact; on the
+   quantised QDQ graph, :func:`fuse_qlinear_mixture`). Each DFM mixes its
+   ``M`` = 4 kernels as ``alpha (N, M) x bank (M, C*C)``: ORT's
+   ``QLinearMatMul`` writes the whole (N, C*C) int32 product to a temporary
+   and requantises it in a second pass, 16 MB of int32 for 4 MB of output at
+   C = 2048. The native library's ``QLinearMixture`` (QLinearMatMul's inputs,
+   2-D A (N, K) and B (K, L), K <= 64) sums the K products in registers and
+   writes the 8-bit output directly, with ORT's arithmetic (the scale
+   ``a_scale * b_scale / y_scale`` in that order, the clamp before the rounding,
+   half to even): equal to ``QLinearMatMul`` wherever ORT's sum is exact (tested
+   uint8 x uint8 and int8 x int8; ORT's AVX2 uint8 x int8 kernel can saturate its
+   int16 pair sums with 8-bit weights, this one cannot). Only per-tensor
+   parameters: a bank the quantiser took for a weight (an initializer the MatMul
+   reads directly, per-column scales) stays a ``QLinearMatMul``. Measured (2
+   threads, AVX2): the op alone, min of 30, (1, 4) x (4, 2048^2) 3.38 -> 1.81 ms,
+   x (4, 1024^2) 0.78 -> 0.48 ms; in E at RTFNet-50, 320 x 480 (ORT's profile, min of
+   four alternating rounds) the five mixtures 4.07 -> 2.09 ms per run, logits bit-equal.
 """
 
 from __future__ import annotations
@@ -149,10 +167,11 @@ import numpy as np
 import onnx
 from onnx import helper, numpy_helper
 
-__all__ = ["QLINEAR_DFM_OP", "WIDE_FILTER_BYTES", "CpuRewrite", "convtranspose_to_shuffle",
-           "cpu_float_nodes", "fold_mixture_norm", "fuse_qlinear_dfm", "mean_to_global_pool",
-           "pools_after_float", "pools_read_float", "qlinear_dfm_nodes", "signed_operands",
-           "split_wide_filters", "wide_filters"]
+__all__ = ["MIXTURE_MAX_K", "QLINEAR_DFM_OP", "QLINEAR_MIXTURE_OP", "WIDE_FILTER_BYTES",
+           "CpuRewrite", "convtranspose_to_shuffle", "cpu_float_nodes", "fold_mixture_norm",
+           "fuse_qlinear_dfm", "fuse_qlinear_mixture", "mean_to_global_pool",
+           "pools_after_float", "pools_read_float", "qlinear_dfm_nodes",
+           "qlinear_mixture_nodes", "signed_operands", "split_wide_filters", "wide_filters"]
 
 #: Rule 7 splits an int8 filter larger than this (half a 32 MiB L3; RTFNet-50's 9 MiB
 #: filters gained nothing from a split).
@@ -161,6 +180,10 @@ WIDE_FILTER_BYTES = 16 * 2**20
 _CHUNK_ALIGN = 64
 #: Rule 8's node (domain ``dfm``), registered by the native op library.
 QLINEAR_DFM_OP = "QLinearDynamicChannelwiseConv"
+#: Rule 9's node (domain ``dfm``), registered by the native op library, and its
+#: largest inner dimension (``kMixMaxK`` in kernels/csrc/dynamic_channelwise_conv.cc).
+QLINEAR_MIXTURE_OP = "QLinearMixture"
+MIXTURE_MAX_K = 64
 _EIGHT_BIT = (onnx.TensorProto.UINT8, onnx.TensorProto.INT8)
 
 
@@ -820,3 +843,111 @@ def fuse_qlinear_dfm(model: onnx.ModelProto) -> list[str]:
     graph.value_info.extend(keep)
     _set_read_nodes(graph, nodes)
     return [m.dfm.name for m in matches]
+
+
+@dataclasses.dataclass(frozen=True)
+class _QuantisedMixture:
+    """Rule 9's match: the MatMul's position, its two DequantizeLinear nodes and the
+    QuantizeLinear that reads it (with its position)."""
+
+    at: int
+    dq_a: onnx.NodeProto
+    dq_b: onnx.NodeProto
+    q: onnx.NodeProto
+    q_at: int
+
+
+def _quantised_mixtures(model: onnx.ModelProto) -> list[_QuantisedMixture]:
+    """Rule 9's matches in graph order (:func:`qlinear_mixture_nodes`)."""
+    from calibration.twin import DFM_DOMAIN
+
+    if not any(o.domain == DFM_DOMAIN for o in model.opset_import):
+        return []    # a graph of standard ops only stays one
+    graph = model.graph
+    nodes = list(graph.node)
+    inits = {i.name: i for i in graph.initializer}
+    producer = {o: n for n in nodes for o in n.output}
+    readers: dict[str, list[int]] = {}
+    for k, node in enumerate(nodes):
+        for name in node.input:
+            readers.setdefault(name, []).append(k)
+    outputs = {o.name for o in graph.output}
+    shapes = _static_shapes(model)
+
+    def dq_of(name: str) -> onnx.NodeProto | None:
+        dq = producer.get(name)
+        ok = (dq is not None and dq.op_type == "DequantizeLinear"
+              and _per_tensor_params(dq, inits))
+        return dq if ok else None
+
+    found = []
+    for at, node in enumerate(nodes):
+        if node.op_type != "MatMul" or node.output[0] in outputs:
+            continue
+        dq_a, dq_b = dq_of(node.input[0]), dq_of(node.input[1])
+        users = readers.get(node.output[0], [])
+        if dq_a is None or dq_b is None or len(users) != 1:
+            continue
+        q = nodes[users[0]]
+        a, b = (tuple(inits[n].dims) if n in inits else shapes.get(n, ())
+                for n in (dq_a.input[0], dq_b.input[0]))
+        if (q.op_type == "QuantizeLinear" and _per_tensor_params(q, inits)
+                and len(a) == 2 and len(b) == 2 and a[1] is not None and a[1] == b[0]
+                and 1 <= a[1] <= MIXTURE_MAX_K):
+            found.append(_QuantisedMixture(at, dq_a, dq_b, q, users[0]))
+    return found
+
+
+def qlinear_mixture_nodes(model: onnx.ModelProto) -> list[str]:
+    """Rule 9's ``MatMul`` nodes of a quantised (QDQ) graph, by label (name, or output).
+
+    Picked: a ``MatMul`` of two ``DequantizeLinear`` outputs whose 8-bit inputs are 2-D,
+    (N, K) and (K, L) with K <= :data:`MIXTURE_MAX_K` (shape inference, or the
+    initializer's dims), read by one ``QuantizeLinear`` only and no graph output; every
+    Q / DQ with one-value initializer scales and 8-bit zero points (a bank the quantiser
+    took for a weight, an initializer the MatMul reads directly, has per-column scales
+    and stays); only in a graph that already imports the ``dfm`` domain (it needs the
+    native library anyway; a graph of standard ops stays one). In DFM-RTFNet: each DFM's
+    ``alpha x bank``. Reads the graph only: ``model`` may be loaded without its external
+    data.
+    """
+    return [_label(model.graph.node[m.at]) for m in _quantised_mixtures(model)]
+
+
+def fuse_qlinear_mixture(model: onnx.ModelProto) -> list[str]:
+    """Rule 9 on a quantised (QDQ) graph, in place: each of :func:`qlinear_mixture_nodes`
+    with its ``QuantizeLinear`` becomes one ``QLinearMixture`` node (the MatMul's name)
+    reading both ``DequantizeLinear`` nodes' inputs, scales and zero points and the
+    ``QuantizeLinear``'s scale and zero point, and writing the Q's output. A
+    ``DequantizeLinear`` goes where nothing else reads it; the MatMul's float output's
+    value_info is dropped. Graph only: the model may be loaded without its external data.
+
+    Returns:
+        The rewritten MatMul nodes' labels (empty: nothing changed).
+    """
+    from calibration.twin import DFM_DOMAIN
+
+    matches = _quantised_mixtures(model)
+    if not matches:
+        return []
+    graph = model.graph
+    by_at = {m.at: m for m in matches}
+    dropped = {m.q_at for m in matches}
+    stale = {graph.node[m.at].output[0] for m in matches}
+    labels = [_label(graph.node[m.at]) for m in matches]
+    nodes: list[onnx.NodeProto] = []
+    for at, node in enumerate(graph.node):
+        if at in dropped:
+            continue
+        m = by_at.get(at)
+        if m is None:
+            nodes.append(node)
+            continue
+        nodes.append(helper.make_node(
+            QLINEAR_MIXTURE_OP, [*m.dq_a.input[:3], *m.dq_b.input[:3], *m.q.input[1:3]],
+            [m.q.output[0]], name=node.name, domain=DFM_DOMAIN))
+    keep = [v for v in graph.value_info if v.name not in stale]
+    del graph.value_info[:]
+    graph.value_info.extend(keep)
+    _set_read_nodes(graph, nodes)
+    return labels

@@ -57,6 +57,7 @@ VARIANTS: dict[str, dict] = {
     "uint8-matmul": {"signed_matmul": False},  # without its rule 4 (uint8 x uint8 MatMuls)
     "whole-filters": {"split_filters": False},  # without its rule 7 (wide filters whole)
     "float-dfm": {"qlinear_dfm": False},  # without its rule 8 (DQ -> dfm -> Q, float dfm)
+    "matmul-mixture": {"qlinear_mixture": False},  # without rule 9 (ORT's QLinearMatMul)
     "s8s8": {"activation_type": "int8", "symmetric_activations": True},
     "per-tensor": {"per_channel": False},
     "reduce-range": {"reduce_range": True},

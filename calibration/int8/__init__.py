@@ -34,8 +34,9 @@ The route, step by step:
    the graph first gets the exact rewrites and float rules of
    :mod:`calibration.rewrites` that make ORT's CPU kernels fast, and the
    quantised graph its wide filters split by output channels (rule 7,
-   ``split_filters``) and each ``DequantizeLinear -> dfm -> QuantizeLinear`` one
-   ``QLinearDynamicChannelwiseConv`` node (rule 8, ``qlinear_dfm``).
+   ``split_filters``), each ``DequantizeLinear -> dfm -> QuantizeLinear`` one
+   ``QLinearDynamicChannelwiseConv`` node (rule 8, ``qlinear_dfm``) and each DFM's
+   quantised kernel mixture one ``QLinearMixture`` node (rule 9, ``qlinear_mixture``).
 5. **Float islands** (``exclude``): node names, and the keywords ``first``
    (the convolutions reading the network inputs), ``last`` (the
    (transposed) convolutions nearest the logits) and ``generators`` (each

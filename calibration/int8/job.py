@@ -84,7 +84,8 @@ def quantize_int8(model: str | os.PathLike[str], data: str | os.PathLike[str],
         q = quantize_on_twin(Path(model), graph, form, feeds, levels, opts, workdir, large)
         speedups = {**graph.speedups,
                     **({"split_filters": q.split} if opts.split_filters else {}),
-                    **({"qlinear_dfm": q.qlinear_dfm} if opts.qlinear_dfm else {})}
+                    **({"qlinear_dfm": q.qlinear_dfm} if opts.qlinear_dfm else {}),
+                    **({"qlinear_mixture": q.qlinear_mixture} if opts.qlinear_mixture else {})}
         info = quantization_info(opts, len(feeds), q.exclusion, q.float_nodes, speedups)
         if q.signed:   # keep the int8 MatMul operands int8 in ORT (edge.runtime.session)
             props[MODEL_SESSION_CONFIG] = json.dumps({"session.qdqisint8allowed": "1"})

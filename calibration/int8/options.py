@@ -80,6 +80,9 @@ class Int8Options:
         qlinear_dfm: rule 8 of :mod:`calibration.rewrites`: after quantisation, each
             ``DequantizeLinear -> dfm -> QuantizeLinear`` one
             ``QLinearDynamicChannelwiseConv`` node (exact); None = ``cpu_speedups``.
+        qlinear_mixture: rule 9 of :mod:`calibration.rewrites`: after quantisation,
+            each quantised MatMul with an inner dimension of at most 64 (the DFM's
+            kernel mixture) one ``QLinearMixture`` node (exact); None = ``cpu_speedups``.
         trt_version: the TensorRT version ``check-trt`` checks a tensorrt
             target against (None: the installed one, else 10.3).
         fp16: also export and measure an FP16 model (needs the checkpoint).
@@ -103,6 +106,7 @@ class Int8Options:
     signed_matmul: bool | None = None
     split_filters: bool | None = None
     qlinear_dfm: bool | None = None
+    qlinear_mixture: bool | None = None
     trt_version: str | None = None
     fp16: bool = True
     threads: int | None = None
@@ -120,7 +124,7 @@ class Int8Options:
             from edge.profile.environment import int8_pairs_saturate
 
             object.__setattr__(self, "reduce_range", not trt and int8_pairs_saturate())
-        for name in ("signed_matmul", "split_filters", "qlinear_dfm"):
+        for name in ("signed_matmul", "split_filters", "qlinear_dfm", "qlinear_mixture"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, self.cpu_speedups)
         if trt and (self.activation_type != "int8" or not self.symmetric_activations

@@ -149,6 +149,7 @@ class Quantised:
             of :mod:`calibration.rewrites`, after the level was chosen: exact).
         qlinear_dfm: the dfm nodes that read and write the quantised tensors (rule 8,
             likewise).
+        qlinear_mixture: the MatMul nodes made ``QLinearMixture`` (rule 9, likewise).
     """
 
     path: Path
@@ -160,6 +161,7 @@ class Quantised:
     signed: list[str] = dataclasses.field(default_factory=list)
     split: dict[str, int] = dataclasses.field(default_factory=dict)
     qlinear_dfm: list[str] = dataclasses.field(default_factory=list)
+    qlinear_mixture: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def float_nodes(self) -> list[str]:
@@ -221,35 +223,41 @@ def quantize_on_twin(model: Path, graph: WorkingGraph, form: str,
         chosen = level
         if agreed >= opts.min_agreement:
             break
-    candidate, split, fused = _exact_rewrites(candidate, large, opts)
-    return Quantised(candidate, ranges, chosen, always, excluded, agreed, signed, split, fused)
+    candidate, split, fused, mixed = _exact_rewrites(candidate, large, opts)
+    return Quantised(candidate, ranges, chosen, always, excluded, agreed, signed, split, fused,
+                     mixed)
 
 
 def _exact_rewrites(path: Path, large: bool, opts: Int8Options
-                    ) -> tuple[Path, dict[str, int], list[str]]:
-    """Rules 7 and 8 of :mod:`calibration.rewrites` (as ``opts`` asks) on the quantised
+                    ) -> tuple[Path, dict[str, int], list[str], list[str]]:
+    """Rules 7, 8 and 9 of :mod:`calibration.rewrites` (as ``opts`` asks) on the quantised
     model at ``path``: (the model to keep, the split convolutions -> chunk counts, the dfm
-    nodes made QLinear). Both are exact, so they follow the level's choice. The model is
-    loaded whole only where one applies; the result goes to a new file beside ``path``."""
+    nodes made QLinear, the MatMul nodes made QLinearMixture). All are exact, so they
+    follow the level's choice. The model is loaded whole only where one applies; the
+    result goes to a new file beside ``path``."""
     import onnx
 
     from calibration.rewrites import (
         fuse_qlinear_dfm,
+        fuse_qlinear_mixture,
         qlinear_dfm_nodes,
+        qlinear_mixture_nodes,
         split_wide_filters,
         wide_filters,
     )
 
     head = onnx.load(str(path), load_external_data=False)
     if not ((opts.split_filters and wide_filters(head))
-            or (opts.qlinear_dfm and qlinear_dfm_nodes(head))):
-        return path, {}, []
+            or (opts.qlinear_dfm and qlinear_dfm_nodes(head))
+            or (opts.qlinear_mixture and qlinear_mixture_nodes(head))):
+        return path, {}, [], []
     model = onnx.load(str(path))
     split = split_wide_filters(model) if opts.split_filters else {}
     fused = fuse_qlinear_dfm(model) if opts.qlinear_dfm else []
+    mixed = fuse_qlinear_mixture(model) if opts.qlinear_mixture else []
     out = path.with_name(f"{path.stem}.rewritten.onnx")
     if large:
         onnx.save(model, str(out), save_as_external_data=True, location=f"{out.name}.data")
     else:
         onnx.save(model, str(out))
-    return out, split, fused
+    return out, split, fused, mixed

@@ -135,8 +135,9 @@ def test_router_means_run_as_integer_pools_in_ort(int8_custom):
 
 
 def _matmul_zero_point_types(graph: onnx.GraphProto, b_index: int) -> list[tuple[int, int]]:
-    """(A, B) zero-point dtypes of every (QLinear)MatMul: from the DequantizeLinear nodes
-    feeding a QDQ MatMul (``b_index`` 1) or the QLinearMatMul's own inputs (``b_index`` 5)."""
+    """(A, B) zero-point dtypes of every (QLinear)MatMul and QLinearMixture: from the
+    DequantizeLinear nodes feeding a QDQ MatMul (``b_index`` 1) or the QLinearMatMul's own
+    inputs (``b_index`` 5)."""
     inits = {i.name: i.data_type for i in graph.initializer}
     producer = {o: n for n in graph.node for o in n.output}
     out = []
@@ -146,6 +147,8 @@ def _matmul_zero_point_types(graph: onnx.GraphProto, b_index: int) -> list[tuple
             out.append((inits[a.input[2]], inits[b.input[2]]))
         elif n.op_type == "QLinearMatMul":
             out.append((inits[n.input[2]], inits[n.input[b_index]]))
+        elif n.op_type == "QLinearMixture":      # rule 9's node: QLinearMatMul's inputs
+            out.append((inits[n.input[2]], inits[n.input[5]]))
     return out
 
 
@@ -163,9 +166,10 @@ def test_matmul_right_operands_are_int8_and_stay_int8_in_ort(int8_full_range, tm
     assert json.loads(meta[MODEL_SESSION_CONFIG]) == {"session.qdqisint8allowed": "1"}
     assert create_session(int8_full_range.path).get_session_options().get_session_config_entry(
         "session.qdqisint8allowed") == "1"
-    # rule 8's node writes F' as int8 itself: no Q / DQ pair is left on the W2 F' operand
-    # for ORT's x86 optimiser to turn into uint8, with the flag or without it (the flag's
-    # effect without rule 8: test_dfm_nodes_run_on_the_quantised_tensors_to_the_same_logits)
+    # rule 8's node writes F' as int8 itself and rule 9's reads the bank's int8 values: no
+    # Q / DQ pair is left on a right operand for ORT's x86 optimiser to turn into uint8,
+    # with the flag or without it (the flag's effect without rules 8 and 9:
+    # test_dfm_nodes_run_on_the_quantised_tensors_to_the_same_logits)
     assert _session_matmul_kinds(int8_full_range.path, tmp_path) == {
         "0": [(u8, s8)] * 10, "1": [(u8, s8)] * 10}
 
@@ -221,12 +225,15 @@ def test_wide_filters_are_split_after_quantisation_to_the_same_logits(smoke_mode
 
 def test_dfm_nodes_run_on_the_quantised_tensors_to_the_same_logits(smoke_model, custom,
                                                                   tmp_path):
-    """calibration.rewrites rule 8 in the job: with 8-bit weights (rule 4 then makes each
-    F' int8) every dfm node becomes a QLinearDynamicChannelwiseConv reading F_r's uint8
-    values and writing F''s int8 ones, listed in the metadata; ORT runs no float dfm node,
-    and the logits equal those of the same job without the rule, where F' is quantised by a
-    QuantizeLinear again, which ORT's x86 optimiser turns into uint8 unless the model's
-    ``session.qdqisint8allowed`` keeps it int8 (rule 4's flag)."""
+    """calibration.rewrites rules 8 and 9 in the job: with 8-bit weights (rule 4 then makes
+    each F' int8) every dfm node becomes a QLinearDynamicChannelwiseConv reading F_r's uint8
+    values and writing F''s int8 ones, and each DFM's alpha x bank a QLinearMixture, both
+    listed in the metadata; ORT runs no float dfm node, and the logits equal those of the
+    same job without the rules, where F' is quantised by a QuantizeLinear again, which ORT's
+    x86 optimiser turns into uint8 unless the model's ``session.qdqisint8allowed`` keeps it
+    int8 (rule 4's flag), and alpha x bank is ORT's QLinearMatMul (exact here even where
+    its AVX2 kernel sums pairs in int16: the softmax's alphas sum to about 255 steps, so a
+    pair with the int8 bank stays within 256 * 127)."""
     from edge.profile.node_profile import optimised_graph
 
     opts = dict(frames=4, eval_frames=1, threads=2, latency_iters=0, fp16=False,
@@ -234,12 +241,13 @@ def test_dfm_nodes_run_on_the_quantised_tensors_to_the_same_logits(smoke_model, 
     fused = quantize_int8(smoke_model.onnx, smoke_model.train_dir, tmp_path / "fused.onnx",
                           Int8Options(**opts))
     plain = quantize_int8(smoke_model.onnx, smoke_model.train_dir, tmp_path / "plain.onnx",
-                          Int8Options(**opts, qlinear_dfm=False))
+                          Int8Options(**opts, qlinear_dfm=False, qlinear_mixture=False))
     names = [n.name for n in dfm_nodes(custom)]
     info, off = (json.loads(read_model_header(r.path).metadata["quantization"])
                  for r in (fused, plain))
     assert len(names) >= 2 and info["cpu_speedups"]["qlinear_dfm"] == names
-    assert "qlinear_dfm" not in off["cpu_speedups"]
+    assert "qlinear_dfm" not in off["cpu_speedups"] and "qlinear_mixture" not in off[
+        "cpu_speedups"]
     graph = onnx.load(str(fused.path)).graph
     inits = {i.name: i for i in graph.initializer}
     nodes = [n for n in graph.node if n.op_type == "QLinearDynamicChannelwiseConv"]
@@ -248,6 +256,14 @@ def test_dfm_nodes_run_on_the_quantised_tensors_to_the_same_logits(smoke_model, 
         (TensorProto.UINT8, TensorProto.INT8)}
     ops = [n.op_type for n in optimised_graph(fused.path, None).node]
     assert ops.count("QLinearDynamicChannelwiseConv") == len(names) and DFM_OP not in ops
+    # the banks quantised per tensor (those reshaped in the graph); one the exporter folded
+    # into an (M, C*C) initializer is quantised as a weight, per column, and stays
+    mixtures = [n for n in graph.node if n.op_type == "QLinearMixture"]
+    assert 2 <= len(mixtures) == ops.count("QLinearMixture")
+    assert info["cpu_speedups"]["qlinear_mixture"] == [n.name for n in mixtures]
+    assert {(inits[n.input[2]].data_type, inits[n.input[5]].data_type) for n in mixtures} == {
+        (TensorProto.UINT8, TensorProto.INT8)}            # alpha uint8, the bank int8 (rule 4)
+    assert ops.count("QLinearMatMul") == 2 * len(names) - len(mixtures)
     assert [n.op_type for n in optimised_graph(plain.path, None).node].count(DFM_OP) == len(names)
     u8, s8 = TensorProto.UINT8, TensorProto.INT8
     assert _session_matmul_kinds(plain.path, tmp_path) == {

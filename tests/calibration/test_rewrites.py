@@ -1,6 +1,7 @@
 """calibration/rewrites.py: the ConvTranspose and mean rewrites are exact; the float and signed
 rules pick their nodes; a float pool reads the float tensor after quantisation; wide filters
-split into chunks and the QLinear dfm node give ORT's very 8-bit values."""
+split into chunks, the QLinear dfm node and the QLinearMixture node give ORT's very 8-bit
+values."""
 
 from __future__ import annotations
 
@@ -12,13 +13,16 @@ from onnx import TensorProto, helper, numpy_helper
 
 from calibration.rewrites import (
     QLINEAR_DFM_OP,
+    QLINEAR_MIXTURE_OP,
     convtranspose_to_shuffle,
     cpu_float_nodes,
     fuse_qlinear_dfm,
+    fuse_qlinear_mixture,
     mean_to_global_pool,
     pools_after_float,
     pools_read_float,
     qlinear_dfm_nodes,
+    qlinear_mixture_nodes,
     signed_operands,
     split_wide_filters,
     wide_filters,
@@ -367,11 +371,12 @@ def test_the_int8_job_splits_a_quantised_file_into_a_new_one(tmp_path, monkeypat
     model = _wide_filter_model(tmp_path)
     path = tmp_path / "int8.onnx"
     opts = Int8Options()
-    assert _exact_rewrites(path, large, opts) == (path, {}, [])   # 16 MiB: nothing is wide
+    assert _exact_rewrites(path, large, opts) == (path, {}, [], [])   # 16 MiB: nothing is wide
     monkeypatch.setattr("calibration.rewrites.WIDE_FILTER_BYTES", 20_000)
-    assert _exact_rewrites(path, large, Int8Options(split_filters=False)) == (path, {}, [])
-    out, split, fused = _exact_rewrites(path, large, opts)
-    assert split == {"a": 2, "b": 2} and fused == [] and out == tmp_path / "int8.rewritten.onnx"
+    assert _exact_rewrites(path, large, Int8Options(split_filters=False)) == (path, {}, [], [])
+    out, split, fused, mixed = _exact_rewrites(path, large, opts)
+    assert split == {"a": 2, "b": 2} and fused == mixed == []
+    assert out == tmp_path / "int8.rewritten.onnx"
     assert (tmp_path / "int8.rewritten.onnx.data").exists() == large
     feed = {"x": np.random.default_rng(9).standard_normal((1, 16, 6, 7)).astype(np.float32)}
     got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(None, feed)
@@ -485,4 +490,96 @@ def test_qlinear_dfm_fuses_dequantize_dfm_quantize_to_the_same_values():
     assert [n.op_type for n in unnamed.graph.node].count("QuantizeLinear") == \
         [n.op_type for n in fused.graph.node].count("QuantizeLinear")
     for a, b in zip(_run_dfm(model, feed), _run_dfm(unnamed, feed)):
+        assert np.array_equal(a, b)
+
+
+def _qdq_mixture_model(dfm_domain: bool = True) -> onnx.ModelProto:
+    """A QDQ graph of five MatMuls of dequantised operands, each read by a Q / DQ pair:
+
+    - ``mix``: A (1, 4) uint8 x a quantised float bank (4, 48) (Reshape of a (4, 6, 8)
+      initializer, as the DFM's): picked; ``mix2``: A (2, 4) int8, bank int8, Y int8: picked;
+    - ``wide``: K = 80: not picked; ``batched``: A (1, 2, 4), 3-D: not picked; ``chan``:
+      its bank dequantised per column (scales (48,)): not picked.
+    """
+    f, u8, s8 = TensorProto.FLOAT, TensorProto.UINT8, TensorProto.INT8
+    rng = np.random.default_rng(21)
+    inits = [numpy_helper.from_array(rng.standard_normal((4, 6, 8)).astype(np.float32), "bank"),
+             numpy_helper.from_array(np.array([4, 48]), "flat"),
+             numpy_helper.from_array(rng.standard_normal((80, 8)).astype(np.float32), "wbank"),
+             numpy_helper.from_array(np.full(48, 0.02, np.float32), "sc"),
+             numpy_helper.from_array(np.full(48, 128, np.uint8), "zc"),
+             helper.make_tensor("sa", f, [], [0.004]), helper.make_tensor("sb", f, [], [0.02]),
+             helper.make_tensor("sy", f, [], [0.05]), helper.make_tensor("zu", u8, [], [128]),
+             helper.make_tensor("zs", s8, [], [0]), helper.make_tensor("za", u8, [], [0])]
+
+    def q_dq(name, x, scale, zero, **axis):
+        return [helper.make_node("QuantizeLinear", [x, scale, zero], [f"{name}_q"],
+                                 name=f"q_{name}", **axis),
+                helper.make_node("DequantizeLinear", [f"{name}_q", scale, zero], [f"{name}_d"],
+                                 name=f"dq_{name}", **axis)]
+
+    def matmul(name, a, b, zero):
+        return [helper.make_node("MatMul", [a, b], [name], name=name),
+                *q_dq(f"{name}_out", name, "sy", zero)]
+
+    nodes = [helper.make_node("Reshape", ["bank", "flat"], ["b"], name="view"),
+             *q_dq("b", "b", "sb", "zu"), *q_dq("bs", "b", "sb", "zs"),
+             *q_dq("bc", "b", "sc", "zc", axis=1),
+             *q_dq("a", "alpha", "sa", "za"), *q_dq("a2", "alpha2", "sa", "zs"),
+             *q_dq("aw", "alphaw", "sa", "za"), *q_dq("wb", "wbank", "sb", "zu"),
+             *q_dq("a3", "alpha3", "sa", "za"),
+             *matmul("mix", "a_d", "b_d", "zu"), *matmul("mix2", "a2_d", "bs_d", "zs"),
+             *matmul("wide", "aw_d", "wb_d", "zu"), *matmul("batched", "a3_d", "b_d", "zu"),
+             *matmul("chan", "a_d", "bc_d", "zu")]
+    outputs = ["mix_out_d", "mix2_out_d", "wide_out_d", "batched_out_d", "chan_out_d"]
+    graph = helper.make_graph(
+        nodes, "qdq_mixture",
+        [helper.make_tensor_value_info("alpha", f, [1, 4]),
+         helper.make_tensor_value_info("alpha2", f, [2, 4]),
+         helper.make_tensor_value_info("alphaw", f, [1, 80]),
+         helper.make_tensor_value_info("alpha3", f, [1, 2, 4])],
+        [helper.make_tensor_value_info(n, f, None) for n in outputs], inits,
+        value_info=[helper.make_tensor_value_info("mix", f, [1, 48])])
+    opsets = [helper.make_opsetid("", 18)] + ([helper.make_opsetid("dfm", 1)] if dfm_domain else [])
+    return helper.make_model(graph, opset_imports=opsets)
+
+
+def test_qlinear_mixture_fuses_short_k_matmuls_to_the_same_values():
+    """Rule 9: the picked MatMuls become QLinearMixture nodes (the MatMul's name; A's and
+    B's DQ inputs, the Q's scale, zero point and output), the Q dropped, a DQ kept only where
+    something else reads it; the others stay; ORT's outputs are bit-equal (uint8 x uint8 and
+    int8 x int8 sums are exact in ORT), also with every node unnamed. A graph of standard
+    ops only is left alone."""
+    model = _qdq_mixture_model()
+    assert qlinear_mixture_nodes(model) == ["mix", "mix2"]
+    assert qlinear_mixture_nodes(_qdq_mixture_model(dfm_domain=False)) == []
+    fused = onnx.ModelProto()
+    fused.CopyFrom(model)
+    assert fuse_qlinear_mixture(fused) == ["mix", "mix2"]
+    nodes = {n.name: n for n in fused.graph.node}
+    assert [nodes[n].op_type for n in ("mix", "mix2", "wide", "batched", "chan")] == [
+        QLINEAR_MIXTURE_OP] * 2 + ["MatMul"] * 3
+    assert list(nodes["mix"].input) == ["a_q", "sa", "za", "b_q", "sb", "zu", "sy", "zu"]
+    assert list(nodes["mix"].output) == ["mix_out_q"] and nodes["mix"].domain == "dfm"
+    assert list(nodes["mix2"].input) == ["a2_q", "sa", "zs", "bs_q", "sb", "zs", "sy", "zs"]
+    assert "q_mix_out" not in nodes and "q_mix2_out" not in nodes and not fused.graph.value_info
+    assert "dq_a" in nodes and "dq_b" in nodes        # still read by chan, batched
+    assert "dq_a2" not in nodes and "dq_bs" not in nodes
+    assert qlinear_mixture_nodes(fused) == [] and fuse_qlinear_mixture(fused) == []
+    rng = np.random.default_rng(4)
+    feed = {"alpha": rng.uniform(0, 1, (1, 4)).astype(np.float32),
+            "alpha2": rng.uniform(-0.5, 0.5, (2, 4)).astype(np.float32),
+            "alphaw": rng.uniform(0, 1, (1, 80)).astype(np.float32),
+            "alpha3": rng.uniform(0, 1, (1, 2, 4)).astype(np.float32)}
+    want = _run_dfm(model, feed)
+    for a, b in zip(want, _run_dfm(fused, feed)):
+        assert np.array_equal(a, b)
+    assert len(np.unique(want[0])) > 20 and len(np.unique(want[1])) > 20
+    unnamed = onnx.ModelProto()
+    unnamed.CopyFrom(model)
+    for node in unnamed.graph.node:
+        node.name = ""
+    assert fuse_qlinear_mixture(unnamed) == ["mix", "mix2"]          # their outputs' names
+    assert [n.op_type for n in unnamed.graph.node].count(QLINEAR_MIXTURE_OP) == 2
+    for a, b in zip(want, _run_dfm(unnamed, feed)):
         assert np.array_equal(a, b)
