@@ -733,6 +733,28 @@ def _per_tensor_params(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto])
             and scale.data_type == onnx.TensorProto.FLOAT and zero.data_type in _EIGHT_BIT)
 
 
+def _reader_positions(nodes: list[onnx.NodeProto]) -> dict[str, list[int]]:
+    """Tensor name -> the positions of the nodes that read it."""
+    readers: dict[str, list[int]] = {}
+    for k, node in enumerate(nodes):
+        for name in node.input:
+            readers.setdefault(name, []).append(k)
+    return readers
+
+
+def _rebuild(graph: onnx.GraphProto, replaced: dict[int, onnx.NodeProto],
+             dropped: Collection[int], stale: Collection[str]) -> None:
+    """Rules 8 and 9's last step: the node at each position of ``replaced`` swapped for its
+    replacement, those at ``dropped`` removed, the value_info of the ``stale`` tensors
+    dropped, and the ``DequantizeLinear`` nodes nothing reads any more removed
+    (:func:`_set_read_nodes`)."""
+    nodes = [replaced.get(at, node) for at, node in enumerate(graph.node) if at not in dropped]
+    keep = [v for v in graph.value_info if v.name not in stale]
+    del graph.value_info[:]
+    graph.value_info.extend(keep)
+    _set_read_nodes(graph, nodes)
+
+
 @dataclasses.dataclass(frozen=True)
 class _QuantisedDfm:
     """Rule 8's match: the dfm node, its input's DequantizeLinear, the reshapes between
@@ -755,10 +777,7 @@ def _quantised_dfms(model: onnx.ModelProto) -> list[_QuantisedDfm]:
     nodes = list(graph.node)
     inits = {i.name: i for i in graph.initializer}
     producer = {o: n for n in nodes for o in n.output}
-    readers: dict[str, list[int]] = {}
-    for k, node in enumerate(nodes):
-        for name in node.input:
-            readers.setdefault(name, []).append(k)
+    readers = _reader_positions(nodes)
     outputs = {o.name for o in graph.output}
 
     def only_reader(name: str) -> int | None:
@@ -816,32 +835,20 @@ def fuse_qlinear_dfm(model: onnx.ModelProto) -> list[str]:
     matches = _quantised_dfms(model)
     if not matches:
         return []
-    graph = model.graph
-    by_dfm = {m.at: m for m in matches}
-    dropped = {m.q_at for m in matches}
     stale = {t for m in matches for n in (m.dfm, *m.reshapes) for t in n.output}
-    nodes: list[onnx.NodeProto] = []
-    for at, node in enumerate(graph.node):
-        if at in dropped:
-            continue
-        m = by_dfm.get(at)
-        if m is None:
-            nodes.append(node)
-            continue
-        out = f"{node.output[0]}/quantised" if m.reshapes else m.q.output[0]
+    replaced = {}
+    for m in matches:
+        out = f"{m.dfm.output[0]}/quantised" if m.reshapes else m.q.output[0]
         fused = helper.make_node(QLINEAR_DFM_OP,
-                                 [*m.dq.input[:3], node.input[1], *m.q.input[1:3]], [out],
-                                 name=node.name, domain=DFM_DOMAIN)
-        fused.attribute.extend(node.attribute)
-        nodes.append(fused)
+                                 [*m.dq.input[:3], m.dfm.input[1], *m.q.input[1:3]], [out],
+                                 name=m.dfm.name, domain=DFM_DOMAIN)
+        fused.attribute.extend(m.dfm.attribute)
+        replaced[m.at] = fused
         for k, r in enumerate(m.reshapes):          # the same nodes, now on 8-bit values
             r.input[0] = m.reshapes[k - 1].output[0] if k else out
         if m.reshapes:
             m.reshapes[-1].output[0] = m.q.output[0]
-    keep = [v for v in graph.value_info if v.name not in stale]
-    del graph.value_info[:]
-    graph.value_info.extend(keep)
-    _set_read_nodes(graph, nodes)
+    _rebuild(model.graph, replaced, {m.q_at for m in matches}, stale)
     return [m.dfm.name for m in matches]
 
 
@@ -867,10 +874,7 @@ def _quantised_mixtures(model: onnx.ModelProto) -> list[_QuantisedMixture]:
     nodes = list(graph.node)
     inits = {i.name: i for i in graph.initializer}
     producer = {o: n for n in nodes for o in n.output}
-    readers: dict[str, list[int]] = {}
-    for k, node in enumerate(nodes):
-        for name in node.input:
-            readers.setdefault(name, []).append(k)
+    readers = _reader_positions(nodes)
     outputs = {o.name for o in graph.output}
     shapes = _static_shapes(model)
 
@@ -930,24 +934,11 @@ def fuse_qlinear_mixture(model: onnx.ModelProto) -> list[str]:
     matches = _quantised_mixtures(model)
     if not matches:
         return []
-    graph = model.graph
-    by_at = {m.at: m for m in matches}
-    dropped = {m.q_at for m in matches}
-    stale = {graph.node[m.at].output[0] for m in matches}
-    labels = [_label(graph.node[m.at]) for m in matches]
-    nodes: list[onnx.NodeProto] = []
-    for at, node in enumerate(graph.node):
-        if at in dropped:
-            continue
-        m = by_at.get(at)
-        if m is None:
-            nodes.append(node)
-            continue
-        nodes.append(helper.make_node(
-            QLINEAR_MIXTURE_OP, [*m.dq_a.input[:3], *m.dq_b.input[:3], *m.q.input[1:3]],
-            [m.q.output[0]], name=node.name, domain=DFM_DOMAIN))
-    keep = [v for v in graph.value_info if v.name not in stale]
-    del graph.value_info[:]
-    graph.value_info.extend(keep)
-    _set_read_nodes(graph, nodes)
+    nodes = model.graph.node
+    labels = [_label(nodes[m.at]) for m in matches]
+    stale = {nodes[m.at].output[0] for m in matches}
+    replaced = {m.at: helper.make_node(
+        QLINEAR_MIXTURE_OP, [*m.dq_a.input[:3], *m.dq_b.input[:3], *m.q.input[1:3]],
+        [m.q.output[0]], name=nodes[m.at].name, domain=DFM_DOMAIN) for m in matches}
+    _rebuild(model.graph, replaced, {m.q_at for m in matches}, stale)
     return labels
