@@ -134,7 +134,9 @@ def test_mixture_rounds_half_to_even_and_saturates(library: Path) -> None:
     got = make_session(library, _model("QLinearMixture", values, np.int8)).run(None, values)[0]
     want = np.clip(np.rint(b / 2) - 70, -128, 127)
     np.testing.assert_array_equal(got.astype(np.int64), want)
-    assert np.rint(2.5) == 2 and (got == -128).sum() > 10
+    at = {int(v): int(y) for v, y in zip(b[0], got[0])}
+    assert (at[5], at[7], at[-3]) == (2 - 70, 4 - 70, -2 - 70)     # 2.5, 3.5, -1.5 to even
+    assert (got == -128).sum() > 10
     as_u8 = {**values, "A": np.array([[1]], np.uint8), "za": np.array(0, np.uint8),
              "B": (b + 128).astype(np.uint8), "zb": np.array(128, np.uint8),
              "zy": np.array(58, np.uint8)}
