@@ -149,13 +149,16 @@ ops much slower on uint8 than on float. Nine measures, all optional
    writes the 8-bit output directly, with ORT's arithmetic (the scale
    ``a_scale * b_scale / y_scale`` in that order, the clamp before the rounding,
    half to even): equal to ``QLinearMatMul`` wherever ORT's sum is exact (tested
-   uint8 x uint8 and int8 x int8; ORT's AVX2 uint8 x int8 kernel can saturate its
-   int16 pair sums with 8-bit weights, this one cannot). Only per-tensor
+   uint8 x uint8, int8 x int8, and uint8 x int8 within +-64; ORT's AVX2 uint8 x int8
+   kernel can saturate its int16 pair sums with 8-bit weights, this one cannot). Only per-tensor
    parameters: a bank the quantiser took for a weight (an initializer the MatMul
    reads directly, per-column scales) stays a ``QLinearMatMul``. Measured (2
    threads, AVX2): the op alone, min of 30, (1, 4) x (4, 2048^2) 3.38 -> 1.81 ms,
    x (4, 1024^2) 0.78 -> 0.48 ms; in E at RTFNet-50, 320 x 480 (ORT's profile, min of
-   four alternating rounds) the five mixtures 4.07 -> 2.09 ms per run, logits bit-equal.
+   four alternating rounds) the five mixtures 4.07 -> 2.09 ms per run (six more: 3.32 ->
+   2.12), logits bit-equal,
+   and the session's peak RSS 325 -> 298 MiB (load peak 254 -> 228 MiB: about the
+   banks' 21 MB, which ORT's QLinearMatMul packs at load).
 """
 
 from __future__ import annotations
