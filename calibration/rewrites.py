@@ -736,13 +736,25 @@ def _per_tensor_params(node: onnx.NodeProto, inits: dict[str, onnx.TensorProto])
             and scale.data_type == onnx.TensorProto.FLOAT and zero.data_type in _EIGHT_BIT)
 
 
-def _reader_positions(nodes: list[onnx.NodeProto]) -> dict[str, list[int]]:
-    """Tensor name -> the positions of the nodes that read it."""
-    readers: dict[str, list[int]] = {}
-    for k, node in enumerate(nodes):
-        for name in node.input:
-            readers.setdefault(name, []).append(k)
-    return readers
+class _GraphIndex:
+    """Rules 8 and 9's view of a graph: its nodes (a list, by position), initializers and
+    producers by name, and which single node reads a tensor."""
+
+    def __init__(self, graph: onnx.GraphProto) -> None:
+        self.nodes = list(graph.node)
+        self.inits = {i.name: i for i in graph.initializer}
+        self.producer = {o: n for n in self.nodes for o in n.output}
+        self._readers: dict[str, list[int]] = {}
+        for k, node in enumerate(self.nodes):
+            for name in node.input:
+                self._readers.setdefault(name, []).append(k)
+        self._outputs = {o.name for o in graph.output}
+
+    def only_reader(self, name: str) -> int | None:
+        """The position of the one node that reads ``name``; None where several or none
+        do, or ``name`` is a graph output."""
+        users = self._readers.get(name, [])
+        return users[0] if len(users) == 1 and name not in self._outputs else None
 
 
 def _rebuild(graph: onnx.GraphProto, replaced: dict[int, onnx.NodeProto],
@@ -776,17 +788,9 @@ def _quantised_dfms(model: onnx.ModelProto) -> list[_QuantisedDfm]:
     """Rule 8's matches in graph order (:func:`qlinear_dfm_nodes`)."""
     from calibration.twin import DFM_DOMAIN, DFM_OP
 
-    graph = model.graph
-    nodes = list(graph.node)
-    inits = {i.name: i for i in graph.initializer}
-    producer = {o: n for n in nodes for o in n.output}
-    readers = _reader_positions(nodes)
-    outputs = {o.name for o in graph.output}
-
-    def only_reader(name: str) -> int | None:
-        users = readers.get(name, [])
-        return users[0] if len(users) == 1 and name not in outputs else None
-
+    index = _GraphIndex(model.graph)
+    nodes, inits, producer, only_reader = (index.nodes, index.inits, index.producer,
+                                           index.only_reader)
     found = []
     for at, node in enumerate(nodes):
         if node.op_type != DFM_OP or node.domain != DFM_DOMAIN:
@@ -873,12 +877,8 @@ def _quantised_mixtures(model: onnx.ModelProto) -> list[_QuantisedMixture]:
 
     if not any(o.domain == DFM_DOMAIN for o in model.opset_import):
         return []    # a graph of standard ops only stays one
-    graph = model.graph
-    nodes = list(graph.node)
-    inits = {i.name: i for i in graph.initializer}
-    producer = {o: n for n in nodes for o in n.output}
-    readers = _reader_positions(nodes)
-    outputs = {o.name for o in graph.output}
+    index = _GraphIndex(model.graph)
+    nodes, inits, producer = index.nodes, index.inits, index.producer
     shapes = _static_shapes(model)
 
     def dq_of(name: str) -> onnx.NodeProto | None:
@@ -889,19 +889,19 @@ def _quantised_mixtures(model: onnx.ModelProto) -> list[_QuantisedMixture]:
 
     found = []
     for at, node in enumerate(nodes):
-        if node.op_type != "MatMul" or node.output[0] in outputs:
+        if node.op_type != "MatMul":
             continue
         dq_a, dq_b = dq_of(node.input[0]), dq_of(node.input[1])
-        users = readers.get(node.output[0], [])
-        if dq_a is None or dq_b is None or len(users) != 1:
+        user = index.only_reader(node.output[0])
+        if dq_a is None or dq_b is None or user is None:
             continue
-        q = nodes[users[0]]
+        q = nodes[user]
         a, b = (tuple(inits[n].dims) if n in inits else shapes.get(n, ())
                 for n in (dq_a.input[0], dq_b.input[0]))
         if (q.op_type == "QuantizeLinear" and _per_tensor_params(q, inits)
                 and len(a) == 2 and len(b) == 2 and a[1] is not None and a[1] == b[0]
                 and 1 <= a[1] <= MIXTURE_MAX_K):
-            found.append(_QuantisedMixture(at, dq_a, dq_b, q, users[0]))
+            found.append(_QuantisedMixture(at, dq_a, dq_b, q, user))
     return found
 
 
